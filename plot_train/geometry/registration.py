@@ -1,0 +1,313 @@
+"""Weighted Umeyama / Procrustes alignment in SE(3) and Sim(3), and a RANSAC wrapper.
+
+Convention (all functions of this module):
+    ``src`` and ``dst`` are (N, 3) point sets in metres, row i of one matched to row i of the
+    other; the frames are the caller's (for PLOT: an object's points in frame t and in the
+    keyframe, or background points in two camera frames).
+    The result maps src into dst: ``dst_i ~= scale * R @ src_i + t`` (R (3, 3) rotation with
+    det +1, t (3,) metres, scale > 0; scale == 1 for SE(3)).
+    ``weights`` are (N,) non-negative floats or a boolean mask; rows with weight 0, or with a
+    non-finite coordinate or weight, take no part.
+    Failure is a value, not an exception: degenerate input (fewer than 3 usable points,
+    coincident or collinear points, wrong shapes) gives ``ok=False``, a ``reason``, the identity
+    transform and ``rmse = inf``; no NaN ever comes out.
+
+Reference: S. Umeyama, "Least-squares estimation of transformation parameters between two point
+patterns", IEEE TPAMI 13(4), 1991 (eqs. 38-42: SVD of the cross-covariance, the reflection fixed
+through the sign of det(U) det(V), scale = tr(D S) / sigma_src^2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Points count as collinear when the second principal spread (std) is below this fraction of
+# the first: the rotation about the line is then fixed by noise alone.
+COLLINEAR_TOL = 1e-4
+# Source points count as coincident below this RMS spread (metres).
+COINCIDENT_TOL = 1e-9
+# RANSAC ranks its hypotheses on at most this many points (a seeded random subset).
+_SCORE_POINTS = 2000
+# Hypotheses x points per matrix product while ranking: 18 * 12,000 multiply-adds stays under
+# OpenBLAS's threading threshold (65536 * 4, interface/gemm.c), so no BLAS threads wake up.
+_BLOCK = 12_000
+
+
+@dataclass
+class Registration:
+    """A similarity transform src -> dst and how it was found.
+
+    Fields:
+        R: (3, 3) rotation, det +1.
+        t: (3,) translation in metres (dst frame).
+        scale: > 0; 1.0 for SE(3).
+        ok: False when the input was degenerate (then R = I, t = 0, scale = 1).
+        reason: empty when ok, otherwise why not.
+        inliers: (N,) bool over the input rows (RANSAC only; None from :func:`umeyama`).
+        rmse: weighted root-mean-square residual in metres over the points used (the inliers
+            for RANSAC); ``inf`` when not ok.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    scale: float = 1.0
+    ok: bool = True
+    reason: str = ""
+    inliers: np.ndarray | None = None
+    rmse: float = float("inf")
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        """Map (..., 3) points from the src frame to the dst frame: ``scale * R @ p + t``."""
+        p = np.asarray(points, dtype=np.float64)
+        return self.scale * (p @ self.R.T) + self.t
+
+    def matrix(self) -> np.ndarray:
+        """4x4 homogeneous matrix with the scale folded in: [[scale * R, t], [0, 0, 0, 1]]."""
+        M = np.eye(4)
+        M[:3, :3] = self.scale * self.R
+        M[:3, 3] = self.t
+        return M
+
+    @staticmethod
+    def failure(reason: str, inliers: np.ndarray | None = None) -> Registration:
+        """The identity with ``ok=False`` and ``reason``."""
+        return Registration(R=np.eye(3), t=np.zeros(3), scale=1.0, ok=False, reason=reason,
+                            inliers=inliers, rmse=float("inf"))
+
+
+def _prepare(src, dst, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+    """Shapes checked, invalid rows zeroed with weight 0. Returns (src, dst, w, error)."""
+    try:
+        src = np.asarray(src, dtype=np.float64)
+        dst = np.asarray(dst, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), f"points are not numeric: {exc}"
+    if src.ndim != 2 or src.shape[1] != 3:
+        return src, dst, np.zeros(0), f"src: expected shape (N, 3), got {src.shape}"
+    if dst.shape != src.shape:
+        return src, dst, np.zeros(0), f"dst: expected shape {src.shape} like src, got {dst.shape}"
+    n = src.shape[0]
+    if weights is None:
+        w = np.ones(n)
+    else:
+        try:
+            w = np.asarray(weights, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            return src, dst, np.zeros(0), f"weights are not numeric: {exc}"
+        if w.shape[0] != n:
+            return src, dst, np.zeros(0), f"weights: expected shape ({n},), got {np.shape(weights)}"
+    valid = np.isfinite(src).all(1) & np.isfinite(dst).all(1) & np.isfinite(w) & (w > 0)
+    w = np.where(valid, w, 0.0)
+    src = np.where(valid[:, None], src, 0.0)
+    dst = np.where(valid[:, None], dst, 0.0)
+    return src, dst, w, ""
+
+
+def _fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool) -> Registration:
+    """Weighted Umeyama on prepared arrays (invalid rows already carry weight 0)."""
+    used = int(np.count_nonzero(w > 0))
+    if used < 3:
+        return Registration.failure(f"fewer than 3 points with positive weight (got {used})")
+    W = w.sum()
+    mu_s = (w @ src) / W
+    mu_d = (w @ dst) / W
+    sc = src - mu_s
+    dc = dst - mu_d
+    cov_src = (sc * w[:, None]).T @ sc / W
+    ev = np.linalg.eigvalsh(cov_src)[::-1]  # descending variances
+    if not np.all(np.isfinite(ev)):
+        return Registration.failure("non-finite covariance (overflow in the input?)")
+    if ev[0] <= COINCIDENT_TOL**2:
+        return Registration.failure("coincident source points (no spread)")
+    if ev[1] <= (COLLINEAR_TOL**2) * ev[0]:
+        return Registration.failure("collinear source points (rotation about the line undetermined)")
+    cross = (dc * w[:, None]).T @ sc / W  # Sigma_xy of Umeyama (dst x src^T)
+    U, S, Vt = np.linalg.svd(cross)
+    if S[0] <= 0 or S[1] <= (COLLINEAR_TOL**2) * S[0]:
+        return Registration.failure("coincident or collinear destination points")
+    d = 1.0 if np.linalg.det(U) * np.linalg.det(Vt) >= 0 else -1.0
+    D = np.array([1.0, 1.0, d])
+    R = (U * D) @ Vt
+    scale = float((S * D).sum() / ev.sum()) if with_scale else 1.0
+    if not np.isfinite(scale) or scale <= 0:
+        return Registration.failure(f"non-positive scale ({scale:g})")
+    t = mu_d - scale * (R @ mu_s)
+    res = dst - (scale * (src @ R.T) + t)
+    rmse = float(np.sqrt((w * np.einsum("ij,ij->i", res, res)).sum() / W))
+    return Registration(R=R, t=t, scale=scale, ok=True, reason="", inliers=None, rmse=rmse)
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None,
+            with_scale: bool = False) -> Registration:
+    """Weighted least-squares similarity (Sim(3)) or rigid (SE(3)) transform from src to dst.
+
+    Minimises ``sum_i w_i ||dst_i - (s R src_i + t)||^2`` over R in SO(3), t, and s > 0 when
+    ``with_scale`` (else s = 1).
+
+    Convention: see the module docstring (src, dst (N, 3) metres; result maps src -> dst).
+    Degenerate input returns ``ok=False`` with a reason; never raises, never returns NaN.
+    ``inliers`` is None (no outlier rejection here; see :func:`ransac_umeyama`).
+    """
+    src, dst, w, err = _prepare(src, dst, weights)
+    if err:
+        return Registration.failure(err)
+    return _fit(src, dst, w, with_scale)
+
+
+def _draw_triplets(rng: np.random.Generator, n: int, k: int) -> np.ndarray:
+    """(k, 3) rows of three distinct indices in [0, n), each row uniform over such triplets."""
+    a = rng.integers(0, n, size=k)
+    b = rng.integers(0, n - 1, size=k)
+    c = rng.integers(0, n - 2, size=k)
+    b = b + (b >= a)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    c = c + (c >= lo)
+    c = c + (c >= hi)
+    return np.stack([a, b, c], axis=1)
+
+
+def _fit_triplets(S: np.ndarray, D: np.ndarray, with_scale: bool):
+    """Batched unweighted Umeyama on (K, 3, 3) point triplets. Returns R, t, s, good (K,)."""
+    mu_s = S.mean(axis=1)
+    mu_d = D.mean(axis=1)
+    sc = S - mu_s[:, None]
+    dc = D - mu_d[:, None]
+    cross = np.einsum("kni,knj->kij", dc, sc) / 3.0
+    U, sv, Vt = np.linalg.svd(cross)
+    d = np.where(np.linalg.det(U) * np.linalg.det(Vt) >= 0, 1.0, -1.0)
+    Dg = np.ones_like(sv)
+    Dg[:, 2] = d
+    R = (U * Dg[:, None, :]) @ Vt
+    var_s = np.einsum("kni,kni->k", sc, sc) / 3.0
+
+    def tri_ok(P):
+        e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
+        area2 = np.linalg.norm(np.cross(e1, e2), axis=1)
+        edge2 = np.maximum(np.einsum("ki,ki->k", e1, e1), np.einsum("ki,ki->k", e2, e2))
+        return area2 > COLLINEAR_TOL * np.maximum(edge2, COINCIDENT_TOL)
+
+    good = tri_ok(S) & tri_ok(D) & (var_s > COINCIDENT_TOL**2)
+    if with_scale:
+        s = np.where(good, (sv * Dg).sum(1) / np.where(var_s > 0, var_s, 1.0), 1.0)
+        good &= np.isfinite(s) & (s > 0)
+        s = np.where(good, s, 1.0)
+    else:
+        s = np.ones(len(S))
+    t = mu_d - s[:, None] * np.einsum("kij,kj->ki", R, mu_s)
+    return R, t, s, good
+
+
+def _point_features(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Per-point features (N, 18) such that :func:`_hypothesis_features` @ them.T = residuals^2."""
+    n = p.shape[0]
+    qp = (q[:, :, None] * p[:, None, :]).reshape(n, 9)  # vec(q p^T), row-major
+    return np.concatenate([np.einsum("ni,ni->n", p, p)[:, None], np.ones((n, 1)),
+                           np.einsum("ni,ni->n", q, q)[:, None], q, p, qp], axis=1)
+
+
+def _hypothesis_features(R: np.ndarray, t: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Per-hypothesis features (K, 18) for the expanded squared residual
+
+    ||s R p + t - q||^2 = s^2 |p|^2 + |t|^2 + |q|^2 - 2 t.q + 2 s (R^T t).p - 2 s <R, q p^T>_F,
+
+    so that all K x N residuals come out of one matrix product (no (K, N, 3) array).
+    """
+    K = R.shape[0]
+    Rt_t = np.einsum("kij,ki->kj", R, t)  # R^T t
+    return np.concatenate([(s**2)[:, None], np.einsum("ki,ki->k", t, t)[:, None], np.ones((K, 1)),
+                           -2.0 * t, 2.0 * s[:, None] * Rt_t, -2.0 * s[:, None] * R.reshape(K, 9)],
+                          axis=1)
+
+
+def ransac_umeyama(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None,
+                   with_scale: bool = False, threshold: float = 0.3, iterations: int = 200,
+                   seed: int = 0, min_inliers: int = 3) -> Registration:
+    """Robust :func:`umeyama`: RANSAC over minimal 3-point samples, then a weighted refit.
+
+    Steps: draw ``iterations`` triplets of distinct usable points (uniformly, from
+    ``np.random.default_rng(seed)``); fit each in closed form (batched SVD; triplets whose
+    source or destination triangle is degenerate are discarded); score all hypotheses in a few
+    matrix products with the truncated cost ``sum_i w_i min(r_i^2, threshold^2)`` (MSAC: like
+    counting inliers, with ties broken by how well the inliers fit), over all usable points or,
+    above 2,000 of them, a seeded random subset of 2,000; take the best hypothesis' inliers
+    (residual ``r_i < threshold``, metres in the dst frame), refit weighted Umeyama on them and
+    re-select inliers with the refit, until the set stops changing (at most 5 rounds).
+
+    Convention: see the module docstring. ``inliers`` is an (N,) bool mask over the input rows
+    (False for unusable rows). ``rmse`` is over the final inliers. Fewer than
+    ``max(3, min_inliers)`` inliers, or no usable hypothesis, gives ``ok=False`` with a reason
+    (the mask is still filled in where one was found). Same inputs and seed, same result.
+    """
+    src, dst, w, err = _prepare(src, dst, weights)
+    if err:
+        return Registration.failure(err)
+    n_all = src.shape[0]
+    idx = np.flatnonzero(w > 0)
+    n = idx.size
+    min_inliers = max(3, int(min_inliers))
+    if n < 3:
+        return Registration.failure(f"fewer than 3 points with positive weight (got {n})",
+                                    inliers=np.zeros(n_all, dtype=bool))
+    if threshold <= 0 or not np.isfinite(threshold):
+        return Registration.failure(f"threshold must be a positive number of metres, got {threshold}")
+    p_all, q_all, w_v = src[idx], dst[idx], w[idx]
+    # Centre both sets so the expanded residual formula does not lose digits far from the origin.
+    off_p, off_q = p_all.mean(0), q_all.mean(0)
+    p, q = p_all - off_p, q_all - off_q
+    th2 = float(threshold) ** 2
+
+    rng = np.random.default_rng(seed)
+    samples = _draw_triplets(rng, n, max(1, int(iterations)))
+    R, t, s, good = _fit_triplets(p[samples], q[samples], with_scale)
+    if not good.any():
+        return Registration.failure("every sampled triplet was degenerate (coincident or collinear points)",
+                                    inliers=np.zeros(n_all, dtype=bool))
+    R, t, s = R[good], t[good], s[good]
+    # Rank the hypotheses on a seeded subset of at most _SCORE_POINTS points (plenty to tell
+    # inlier fractions apart), in products small enough that BLAS never starts threads for
+    # them: on a loaded machine waking BLAS threads costs ~20 ms per call, 100x the work.
+    sub = np.sort(rng.choice(n, _SCORE_POINTS, replace=False)) if n > _SCORE_POINTS else np.arange(n)
+    feats_p = _point_features(p[sub], q[sub])
+    feats_h = _hypothesis_features(R, t, s)
+    w_s = w_v[sub]
+    K = R.shape[0]
+    rows = max(1, _BLOCK // len(sub))
+    cost = np.empty(K)
+    for k0 in range(0, K, rows):
+        r2 = feats_h[k0:k0 + rows] @ feats_p.T  # (rows, m) squared residuals
+        np.clip(r2, 0.0, th2, out=r2)  # truncated (MSAC) cost
+        cost[k0:k0 + rows] = r2 @ w_s
+    best = int(np.argmin(cost))
+    res = q - (s[best] * (p @ R[best].T) + t[best])
+    inl = np.einsum("ij,ij->i", res, res) < th2
+
+    reg = None
+    for _ in range(5):
+        if np.count_nonzero(inl) < 3:
+            break
+        cand = _fit(p_all, q_all, np.where(inl, w_v, 0.0), with_scale)
+        if not cand.ok:
+            break
+        reg = cand
+        res = q_all - reg.apply(p_all)
+        new_inl = np.einsum("ij,ij->i", res, res) < th2
+        if np.array_equal(new_inl, inl):
+            break
+        inl = new_inl
+    mask = np.zeros(n_all, dtype=bool)
+    mask[idx[inl]] = True
+    count = int(np.count_nonzero(inl))
+    if reg is None:
+        return Registration.failure(
+            f"no non-degenerate refit on the best hypothesis' {count} inliers", inliers=mask)
+    if count < min_inliers:
+        return Registration.failure(f"only {count} inliers (< min_inliers={min_inliers})",
+                                    inliers=mask)
+    # rmse over the final inliers (the refit's own rmse may be over the previous set).
+    res = q_all[inl] - reg.apply(p_all[inl])
+    wi = w_v[inl]
+    reg.rmse = float(np.sqrt((wi * np.einsum("ij,ij->i", res, res)).sum() / wi.sum()))
+    reg.inliers = mask
+    return reg

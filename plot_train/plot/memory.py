@@ -1,0 +1,262 @@
+"""Global Object Memory (PLOT Sec. 3.3): frame-level detections -> consistent object tracks.
+
+One forward pass over the window, then clean-up checks. Each check has a switch in PlotConfig
+(``gom_*``) for the ablation.
+
+Forward pass, frame s = 0..T-1:
+    1. every candidate entry draws its tracked mask at s: the convex hull of the visible tracked
+       points seeded by its three observations nearest in time (grounding.hull_mask_iou);
+    2. Hungarian matching (Eq. 2) of entries vs predicted masks at s, IoU >= ``hungarian_iou``;
+    3. an unmatched detection opens a new entry only if its score > ``tau``;
+    4. an entry unmatched for ``max_missed`` consecutive frames has *left*. With ``gom_relink`` a
+       left entry stays a candidate: it is revived when a detection matches its tracked mask (its
+       points were tracked through the occlusion) or, failing that, when an unmatched detection's
+       3D centre lies within ``relink_distance`` of the entry's predicted world position
+       (constant-velocity extrapolation of its last two world centres).
+Clean-up after the pass:
+    * ``gom_merge_duplicates``: two entries are one object when the tracked mask of one overlaps
+      the predicted masks of the other (IoU >= ``merge_iou``) in at least ``merge_min_fraction``
+      of the frames where both can be compared; the later entry is merged into the earlier (a frame
+      seen by both keeps the higher-scoring detection).
+    * ``gom_discard_incoherent``: an entry whose detections' depth jumps by more than
+      ``incoherent_depth_jump`` (relative) in over 30 % of its steps is not one object: discarded.
+    * tracklets spanning fewer than min(``min_track_length``, T) frames are dropped.
+    * ``gom_class_vote``: class = score-weighted vote over the track (else the first detection's).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from plot_train.perception.protocols import Instances
+from plot_train.plot.grounding import Grounding, hull_mask_iou, hungarian, mask_boxes
+
+
+@dataclass
+class ObjectTrack:
+    """One object of the window: ``observations[t]`` = index of its matched predicted mask in frame t."""
+
+    track_id: int
+    cls: str
+    observations: dict[int, int]
+    score: float
+    flags: list[str] = field(default_factory=list)
+
+    @property
+    def frames(self) -> list[int]:
+        return sorted(self.observations)
+
+
+@dataclass
+class MemoryResult:
+    """Tracks kept by the memory, plus counts of what each check did (for the log and the ablation)."""
+
+    tracks: list[ObjectTrack]
+    stats: dict[str, int]
+    log: list[str] = field(default_factory=list)
+
+
+@dataclass
+class _Entry:
+    id: int
+    obs: dict[int, int] = field(default_factory=dict)
+    missed: int = 0
+    left: bool = False
+    world: dict[int, np.ndarray] = field(default_factory=dict)  # frame -> detection centre in ref frame
+
+
+def detection_centres(instances: Sequence[Instances], depths: np.ndarray, K: np.ndarray,
+                      cam_to_ref: np.ndarray, stride: int = 2) -> list[np.ndarray]:
+    """3D centre (median of lifted mask pixels) of every detection, in the reference camera; NaN if no depth."""
+    out = []
+    for t, inst in enumerate(instances):
+        c = np.full((len(inst), 3), np.nan)
+        for k in range(len(inst)):
+            v, u = np.nonzero(inst.masks[k][::stride, ::stride])
+            z = depths[t][v * stride, u * stride]
+            good = z > 0
+            if good.sum() >= 3:
+                xy = np.stack([u[good] * stride, v[good] * stride], 1).astype(float)
+                x = (xy[:, 0] - K[0, 2]) * z[good] / K[0, 0]
+                y = (xy[:, 1] - K[1, 2]) * z[good] / K[1, 1]
+                p = np.median(np.stack([x, y, z[good]], 1), 0)
+                c[k] = cam_to_ref[t][:3, :3] @ p + cam_to_ref[t][:3, 3]
+        out.append(c)
+    return out
+
+
+def _tracked_points(g: Grounding, obs: dict[int, int], s: int, last: int = 3) -> np.ndarray:
+    """Visible positions at frame s of the queries seeded by the ``last`` observations nearest in time to s.
+
+    Nearest, not latest: a mask seeded when the object was truncated or tiny covers little of it
+    at a distant frame.
+    """
+    frames = sorted((t for t in obs if t != s), key=lambda t: (abs(t - s), t))[:last]
+    pts = []
+    for t in frames:
+        idx = g.object_queries.get((t, obs[t]))
+        if idx is None or len(idx) == 0:
+            continue
+        vis = g.tracks.visibility[s, idx]
+        pts.append(g.tracks.tracks[s, idx[vis]])
+    return np.concatenate(pts, 0) if pts else np.zeros((0, 2), np.float32)
+
+
+def run_memory(instances: Sequence[Instances], grounding: Grounding, centres: list[np.ndarray], *,
+               hungarian_iou: float = 0.4, tau: float = 0.5, max_missed: int = 4, min_track_length: int = 5,
+               min_tracked_points: int = 3, gom_class_vote: bool = True, gom_merge_duplicates: bool = True,
+               gom_relink: bool = True, gom_discard_incoherent: bool = True, merge_iou: float = 0.5,
+               merge_min_fraction: float = 0.5, relink_distance: float = 2.0,
+               incoherent_depth_jump: float = 0.35) -> MemoryResult:
+    """Associate detections of a window into object tracks (see module docstring)."""
+    T = len(instances)
+    boxes = [mask_boxes(inst.masks) for inst in instances]
+    entries: list[_Entry] = []
+    stats = {"new": 0, "left": 0, "relinked": 0, "merged": 0, "incoherent": 0, "short": 0,
+             "low_score_ignored": 0}
+    log: list[str] = []
+    for s in range(T):
+        inst = instances[s]
+        cands = [e for e in entries if (not e.left) or gom_relink]
+        iou = np.zeros((len(cands), len(inst)))
+        for i, e in enumerate(cands):
+            pts = _tracked_points(grounding, e.obs, s)
+            if len(pts) < max(3, min_tracked_points):
+                continue
+            for k in range(len(inst)):
+                iou[i, k] = hull_mask_iou(pts, inst.masks[k], boxes[s][k])
+        pairs = hungarian(iou, hungarian_iou)
+        matched_e = {i for i, _ in pairs}
+        matched_k = {k for _, k in pairs}
+        for i, k in pairs:
+            e = cands[i]
+            if e.left:
+                stats["relinked"] += 1
+                e.left = False
+            e.obs[s] = k
+            e.missed = 0
+            if np.isfinite(centres[s][k]).all():
+                e.world[s] = centres[s][k]
+        # relink by 3D position: left entries vs unmatched detections
+        unmatched = [k for k in range(len(inst)) if k not in matched_k]
+        if gom_relink and unmatched:
+            left = [e for i, e in enumerate(cands) if e.left and i not in matched_e and e.world]
+            for e in left:
+                pred = _predict_world(e, s)
+                best, best_d = None, relink_distance
+                for k in unmatched:
+                    c = centres[s][k]
+                    if np.isfinite(c).all() and np.linalg.norm(c - pred) < best_d:
+                        best, best_d = k, float(np.linalg.norm(c - pred))
+                if best is not None:
+                    e.left, e.missed = False, 0
+                    e.obs[s] = best
+                    e.world[s] = centres[s][best]
+                    unmatched.remove(best)
+                    matched_e.add(cands.index(e))
+                    stats["relinked"] += 1
+        for i, e in enumerate(cands):
+            if i in matched_e:
+                continue
+            e.missed += 1
+            if not e.left and e.missed >= max_missed:
+                e.left = True
+                stats["left"] += 1
+        for k in unmatched:
+            if float(inst.scores[k]) > tau:
+                e = _Entry(id=len(entries), obs={s: k})
+                if np.isfinite(centres[s][k]).all():
+                    e.world[s] = centres[s][k]
+                entries.append(e)
+                stats["new"] += 1
+            else:
+                stats["low_score_ignored"] += 1
+
+    if gom_merge_duplicates:
+        entries = _merge(entries, instances, grounding, boxes, merge_iou, merge_min_fraction, stats)
+    kept: list[_Entry] = []
+    need = min(min_track_length, T)
+    for e in entries:
+        span = max(e.obs) - min(e.obs) + 1
+        if span < need:
+            stats["short"] += 1
+            continue
+        if gom_discard_incoherent and _incoherent(e, incoherent_depth_jump):
+            stats["incoherent"] += 1
+            log.append(f"memory: entry {e.id} discarded: its detections' depth jumps (not one object)")
+            continue
+        kept.append(e)
+    tracks = []
+    for new_id, e in enumerate(kept):
+        votes: dict[str, float] = {}
+        scores = []
+        for t, k in e.obs.items():
+            c = instances[t].classes[k]
+            sc = float(instances[t].scores[k])
+            votes[c] = votes.get(c, 0.0) + max(sc, 1e-3)
+            scores.append(sc)
+        cls = max(votes, key=votes.get) if gom_class_vote else instances[min(e.obs)].classes[e.obs[min(e.obs)]]
+        tracks.append(ObjectTrack(new_id, cls, dict(sorted(e.obs.items())), float(np.mean(scores))))
+    return MemoryResult(tracks, stats, log)
+
+
+def _predict_world(e: _Entry, s: int) -> np.ndarray:
+    fr = sorted(e.world)
+    last = e.world[fr[-1]]
+    if len(fr) < 2:
+        return last
+    prev = e.world[fr[-2]]
+    vel = (last - prev) / max(1, fr[-1] - fr[-2])
+    return last + vel * (s - fr[-1])
+
+
+def _incoherent(e: _Entry, jump: float) -> bool:
+    fr = sorted(e.world)
+    if len(fr) < 3:
+        return False
+    z = np.array([e.world[t][2] for t in fr])  # depth along the reference camera's z
+    d = np.abs(np.diff(z)) / np.maximum(np.abs(z[:-1]), 1.0)
+    return bool((d > jump).mean() > 0.3)
+
+
+def _merge(entries, instances, g, boxes, merge_iou, min_fraction, stats):
+    alive = list(entries)
+    changed = True
+    while changed:
+        changed = False
+        for i in range(len(alive)):
+            for j in range(i + 1, len(alive)):
+                a, b = alive[i], alive[j]
+                if _same_object(a, b, instances, g, boxes, merge_iou, min_fraction):
+                    for t, k in b.obs.items():
+                        if t not in a.obs or instances[t].scores[k] > instances[t].scores[a.obs[t]]:
+                            a.obs[t] = k
+                            if t in b.world:
+                                a.world[t] = b.world[t]
+                    a.obs = dict(sorted(a.obs.items()))
+                    alive.pop(j)
+                    stats["merged"] += 1
+                    changed = True
+                    break
+            if changed:
+                break
+    return alive
+
+
+def _same_object(a, b, instances, g, boxes, merge_iou, min_fraction) -> bool:
+    hits, total = 0, 0
+    for s, kb in b.obs.items():
+        if s in a.obs and a.obs[s] == kb:
+            hits += 1
+            total += 1
+            continue
+        pts = _tracked_points(g, {t: k for t, k in a.obs.items() if t != s}, s)
+        if len(pts) < 3:
+            continue
+        total += 1
+        if hull_mask_iou(pts, instances[s].masks[kb], boxes[s][kb]) >= merge_iou:
+            hits += 1
+    return total > 0 and hits / total >= min_fraction and hits >= 1

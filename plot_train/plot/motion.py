@@ -1,0 +1,222 @@
+"""Object registration, world trajectories, motion state and yaw (PLOT Eq. 5-7).
+
+Convention: camera frames are KITTI rectified (x right, y down, z forward, metres). The window's
+world frame is the reference camera (frame 0): ``cam_to_ref[t]`` maps camera t to it. An object
+registration ``t -> r`` maps the object's points in camera t onto the same points in camera r
+(it contains ego-motion and object motion). ``ry`` is KITTI's yaw about +y (ry = 0 along +x); a
+heading direction (dx, dz) has ry = -atan2(dz, dx).
+
+Yaw:
+    moving objects (world displacement > ``moving_displacement``): from the direction of the world
+    trajectory, fitted locally over +-``yaw_smoothing_frames`` frames (least-squares line through
+    the world centres, oriented by time), then into each camera by Eq. 7:
+    theta_t = Phi^-1(R_c^t^T Phi(theta_world)).
+    static objects: PCA major axis of the fused cloud (``_geom.pca_yaw``), in the object's reference
+    camera, taken to the world and back to each frame by Eq. 7. PCA gives an axis, not a heading:
+    with ``resolve_static_flip`` the heading is chosen to point along the mean heading of moving
+    objects of the same class whose axis is within 30 deg, else along the ego camera's travel (or
+    its +z axis when it stands still). Parked cars facing the other way keep a 180 deg error: the
+    IoU-based AP is blind to it, AOS is not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plot_train.plot import _geom as G
+
+
+@dataclass
+class ObjectPoints:
+    """Tracked points of one object: positions (T, n, 3) in each camera, valid (T, n) bool."""
+
+    points: np.ndarray
+    valid: np.ndarray
+
+
+def object_points(track_query_idx: np.ndarray, xy: np.ndarray, vis: np.ndarray, depths: np.ndarray,
+                  K: np.ndarray, masks_at: dict[int, np.ndarray]) -> ObjectPoints:
+    """Lift an object's tracked queries with depth (all depths: object motion has no 50 m cap).
+
+    A point counts at frame t if visible, with valid depth and, where the object has a matched
+    predicted mask at t (``masks_at[t]``), inside that mask (tracks drifting off the object are cut).
+    """
+    T = xy.shape[0]
+    n = len(track_query_idx)
+    pts = np.zeros((T, n, 3))
+    valid = np.zeros((T, n), bool)
+    for t in range(T):
+        p = xy[t, track_query_idx]
+        v = vis[t, track_query_idx].copy()
+        z = G.sample_depth(depths[t], p)
+        v &= z > 0
+        if t in masks_at:
+            m = masks_at[t]
+            h, w = m.shape
+            u = np.clip(np.rint(p[:, 0]).astype(int), 0, w - 1)
+            r = np.clip(np.rint(p[:, 1]).astype(int), 0, h - 1)
+            v &= m[r, u]
+        pts[t] = G.backproject(np.nan_to_num(p), z, K)
+        valid[t] = v
+    return ObjectPoints(pts, valid)
+
+
+def register_object(op: ObjectPoints, t: int, r: int, *, with_scale: bool, threshold: float,
+                    iterations: int, min_common: int, seed: int, yaw_only: bool = False):
+    """Eq. 6: registration of the object's points from camera t to camera r (identity for t == r).
+
+    ``yaw_only``: keep only the rotation about camera y (see ``_to_yaw_only``).
+    """
+    if t == r:
+        return G.identity_ok()
+    common = op.valid[t] & op.valid[r]
+    if common.sum() < max(3, min_common):
+        return G.identity_registration(f"only {int(common.sum())} tracked points shared by frames {t} and {r}")
+    src, dst = op.points[t][common], op.points[r][common]
+    reg = G.ransac_umeyama(src, dst, with_scale=with_scale, threshold=threshold, iterations=iterations, seed=seed,
+                           min_inliers=max(3, min_common // 2))
+    if reg.ok and yaw_only:
+        reg = _to_yaw_only(reg, src, dst)
+    return reg
+
+
+class _YawReg:
+    """A registration restricted to a rotation about the camera's y axis plus a translation."""
+
+    def __init__(self, R, t, s, rmse, inliers):
+        self.R, self.t, self.scale, self.rmse, self.inliers, self.ok, self.reason = R, t, s, rmse, inliers, True, ""
+
+    def apply(self, points):
+        return self.scale * np.asarray(points) @ self.R.T + self.t
+
+    def matrix(self):
+        m = np.eye(4)
+        m[:3, :3] = self.scale * self.R
+        m[:3, 3] = self.t
+        return m
+
+
+def _to_yaw_only(reg, src, dst):
+    """Project a registration onto yaw + translation (4-DoF), refit t on its inliers.
+
+    Cars and pedestrians move on the ground and a driving camera mostly yaws; noisy depth on a
+    small object patch otherwise gives pitch / roll that smear the fused cloud vertically.
+    """
+    inl = reg.inliers if reg.inliers is not None and reg.inliers.sum() >= 3 else np.ones(len(src), bool)
+    R = G.yaw_to_matrix(G.matrix_to_yaw(reg.R))
+    s = float(reg.scale)
+    t = (dst[inl] - s * src[inl] @ R.T).mean(0)
+    res = np.linalg.norm(dst[inl] - (s * src[inl] @ R.T + t), axis=1)
+    return _YawReg(R, t, s, float(np.sqrt((res ** 2).mean())), inl)
+
+
+def robust_endpoint_displacement(world: dict[int, np.ndarray], k: int = 3) -> float:
+    """Distance (m) between the median world position of the first k and of the last k frames."""
+    fr = sorted(world)
+    if len(fr) < 2:
+        return 0.0
+    k = max(1, min(k, len(fr) // 2))
+    a = np.median([world[t] for t in fr[:k]], 0)
+    b = np.median([world[t] for t in fr[-k:]], 0)
+    return float(np.linalg.norm((b - a)[[0, 2]]))  # on the ground plane (x-z)
+
+
+def trajectory_yaw_world(world: dict[int, np.ndarray], half: int) -> dict[int, float]:
+    """Per-frame heading (KITTI ry in the world = reference camera frame) from a local line fit."""
+    fr = np.array(sorted(world))
+    xz = np.array([world[t][[0, 2]] for t in fr])
+    out = {}
+    for i, t in enumerate(fr):
+        sel = np.abs(fr - t) <= half
+        if sel.sum() < 2:
+            sel = np.ones_like(sel)
+        ts = fr[sel].astype(float)
+        pts = xz[sel]
+        # least-squares velocity (slope over time) in x and z
+        tc = ts - ts.mean()
+        denom = (tc**2).sum()
+        if denom <= 0:
+            continue
+        vel = (tc[:, None] * (pts - pts.mean(0))).sum(0) / denom
+        if np.linalg.norm(vel) < 1e-6:
+            continue
+        out[int(t)] = G.direction_to_ry(vel[0], vel[1])
+    if not out:
+        d = xz[-1] - xz[0]
+        out = {int(t): G.direction_to_ry(d[0], d[1]) for t in fr}
+    # frames without their own estimate take the nearest one
+    for t in fr:
+        if int(t) not in out:
+            near = min(out, key=lambda s: abs(s - t))
+            out[int(t)] = out[near]
+    return out
+
+
+def yaw_world_to_camera(ry_world: float, cam_to_ref_t: np.ndarray) -> float:
+    """Eq. 7: theta_t = Phi^-1(R_c^t^T Phi(theta_ref)), R_c^t the rotation of camera t -> reference."""
+    R = cam_to_ref_t[:3, :3]
+    R = R / np.cbrt(max(np.linalg.det(R), 1e-12))  # drop a Sim(3) scale
+    return G.matrix_to_yaw(R.T @ G.yaw_to_matrix(ry_world))
+
+
+def yaw_camera_to_world(ry_cam: float, cam_to_ref_t: np.ndarray) -> float:
+    """Inverse of Eq. 7: a yaw in camera t -> yaw in the reference camera."""
+    R = cam_to_ref_t[:3, :3]
+    R = R / np.cbrt(max(np.linalg.det(R), 1e-12))
+    return G.matrix_to_yaw(R @ G.yaw_to_matrix(ry_cam))
+
+
+def resolve_flip(ry_world: float, reference_ry: float | None) -> float:
+    """Of ry and ry + pi, the heading closer to ``reference_ry`` (unchanged if None)."""
+    if reference_ry is None:
+        return ry_world
+    d = G.wrap_angle(ry_world - reference_ry)
+    return G.wrap_angle(ry_world + np.pi) if abs(d) > np.pi / 2 else ry_world
+
+
+def ego_heading(cam_to_ref: np.ndarray) -> float:
+    """World heading (ry) of the camera's travel, or of its +z axis when it moved < 1 m."""
+    d = cam_to_ref[-1][:3, 3] - cam_to_ref[0][:3, 3]
+    if np.linalg.norm(d[[0, 2]]) >= 1.0:
+        return G.direction_to_ry(d[0], d[2])
+    fwd = cam_to_ref[-1][:3, 2]
+    return G.direction_to_ry(fwd[0], fwd[2])
+
+
+def lshape_yaw(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed: int = 0,
+               d0: float = 0.05) -> float:
+    """Yaw (KITTI ry, folded to [-pi/2, pi/2)) of the BEV rectangle that best hugs the points.
+
+    L-shape fitting with the closeness criterion (Zhang et al., "Efficient L-Shape Fitting for
+    Vehicle Detection Using Laser Scanners", IV 2017): for candidate axes every 90/``steps``
+    degrees, each point's distance d to the nearest side of the min-max rectangle scores
+    1 / max(d, ``d0``); the best-scoring axes win, the longer side being the length axis. Unlike
+    PCA it is not pulled off axis by an L-shaped cloud (a back face plus part of one side, the
+    usual view of a parked car); unlike the least-area rectangle it is not flat for such clouds.
+    """
+    xz = np.asarray(points, float)[:, [0, 2]]
+    xz = xz[np.isfinite(xz).all(1)]
+    if len(xz) < 3:
+        return 0.0
+    if len(xz) > max_points:
+        xz = xz[np.random.default_rng(seed).choice(len(xz), max_points, replace=False)]
+    th = np.arange(steps) * (np.pi / 2) / steps
+    c, s = np.cos(th), np.sin(th)
+    a = xz[None, :, 0] * c[:, None] + xz[None, :, 1] * s[:, None]  # along (c, s)
+    b = -xz[None, :, 0] * s[:, None] + xz[None, :, 1] * c[:, None]  # along (-s, c)
+    amin, amax = a.min(1, keepdims=True), a.max(1, keepdims=True)
+    bmin, bmax = b.min(1, keepdims=True), b.max(1, keepdims=True)
+    da = np.minimum(amax - a, a - amin)
+    db = np.minimum(bmax - b, b - bmin)
+    score = (1.0 / np.maximum(np.minimum(da, db), d0)).sum(1)
+    k = int(np.argmax(score))
+    span_a, span_b = float(amax[k, 0] - amin[k, 0]), float(bmax[k, 0] - bmin[k, 0])
+    dx, dz = (c[k], s[k]) if span_a >= span_b else (-s[k], c[k])
+    return _fold(G.direction_to_ry(dx, dz))
+
+
+def _fold(ry: float) -> float:
+    out = float(np.mod(ry + np.pi / 2, np.pi) - np.pi / 2)
+    return -np.pi / 2 if out >= np.pi / 2 else out

@@ -1,0 +1,55 @@
+"""The LightningDataModule: train (augmented, any label source) and val (real labels) KITTI data sets."""
+
+from __future__ import annotations
+
+import lightning as L
+import torch
+
+from plot_train.train.config import TrainConfig
+from plot_train.train.kitti_dataset import KittiDetectionDataset, LabelSource, collate
+
+
+class KittiDataModule(L.LightningDataModule):
+    """cfg: the training config (data / augment / seed sections); train_label_source replaces
+    ``label_2`` for training (pseudo-labels); validation always reads ``label_2`` unless
+    ``val_label_source`` is given. ``root`` overrides ``cfg.data.root``."""
+
+    def __init__(self, *, cfg: TrainConfig, root: str | None = None, train_label_source: LabelSource | None = None,
+                 val_label_source: LabelSource | None = None, num_heading_bins: int = 12) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.root = root or cfg.data.root
+        self.train_label_source = train_label_source
+        self.val_label_source = val_label_source
+        self.num_heading_bins = num_heading_bins
+        self.train_dataset: KittiDetectionDataset | None = None
+        self.val_dataset: KittiDetectionDataset | None = None
+
+    def _dataset(self, split: str, augment: bool, source: LabelSource | None) -> KittiDetectionDataset:
+        d = self.cfg.data
+        return KittiDetectionDataset(root=self.root, split=split, resolution=d.resolution, classes=d.classes,
+                                     filters=d.filters, augment=self.cfg.augment if augment else None,
+                                     label_source=source, num_heading_bins=self.num_heading_bins, seed=self.cfg.seed)
+
+    def setup(self, stage: str | None = None) -> None:
+        if stage in (None, "fit") and self.train_dataset is None:
+            self.train_dataset = self._dataset(self.cfg.data.train_split, True, self.train_label_source)
+        if stage in (None, "fit", "validate", "predict") and self.val_dataset is None:
+            self.val_dataset = self._dataset(self.cfg.data.val_split, False, self.val_label_source)
+
+    def _loader(self, ds, shuffle: bool) -> torch.utils.data.DataLoader:
+        d = self.cfg.data
+        g = torch.Generator()
+        g.manual_seed(self.cfg.seed)
+        return torch.utils.data.DataLoader(ds, batch_size=d.batch_size, shuffle=shuffle, num_workers=d.num_workers,
+                                           collate_fn=collate, generator=g, drop_last=False,
+                                           persistent_workers=False)
+
+    def train_dataloader(self):
+        return self._loader(self.train_dataset, True)
+
+    def val_dataloader(self):
+        return self._loader(self.val_dataset, False)
+
+    def predict_dataloader(self):
+        return self._loader(self.val_dataset, False)

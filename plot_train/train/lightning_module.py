@@ -1,0 +1,82 @@
+"""The LightningModule: MonoDETR + its set criterion, AdamW with step decay, predictions for eval."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning as L
+import torch
+from monodetr import build_criterion, build_model, config_from_dict, decode_detections
+
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.train.kitti_dataset import Batch
+from plot_train.train.targets import detections_to_objects
+
+
+class MonoDETRModule(L.LightningModule):
+    """Training / validation / prediction of the detector.
+
+    model_config: the ``model`` section (dict, validated by :func:`monodetr.config_from_dict`);
+    classes: class names in label order; optim: lr, weight_decay, decay_rate, decay_epochs.
+    Validation and prediction steps store KITTI objects per frame in ``self.predictions``
+    (frame id -> objects of the original image), read by the AP callback and the predict command.
+    """
+
+    def __init__(self, *, model_config: dict[str, Any], classes: tuple[str, ...], lr: float = 2e-4,
+                 weight_decay: float = 1e-4, decay_rate: float = 0.1,
+                 decay_epochs: tuple[int, ...] = (125, 165)) -> None:
+        super().__init__()
+        self.save_hyperparameters()
+        self.model_cfg = config_from_dict(model_config)
+        if self.model_cfg.num_classes != len(classes):
+            raise ValueError(f"model.num_classes is {self.model_cfg.num_classes} but data.classes has "
+                             f"{len(classes)} names {tuple(classes)}")
+        self.classes = tuple(classes)
+        self.model = build_model(self.model_cfg)
+        self.criterion = build_criterion(self.model_cfg)
+        self.predictions: dict[str, list[KittiObject]] = {}
+
+    def forward(self, images: torch.Tensor, P2: torch.Tensor):
+        return self.model(images, P2)
+
+    def _losses(self, batch: Batch):
+        out = self.model(batch.images, batch.P2)
+        return out, self.criterion(out, batch.targets, batch.images.shape[-2])
+
+    def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
+        _, losses = self._losses(batch)
+        bs = len(batch)
+        for name, value in losses.terms.items():
+            self.log(f"train/{name}", value.detach(), batch_size=bs)
+        self.log("train/loss", losses.total.detach(), prog_bar=True, batch_size=bs)
+        return losses.total
+
+    def _decode(self, out, batch: Batch) -> None:
+        d = self.model_cfg.decode
+        H, W = batch.images.shape[-2:]
+        dets = decode_detections(out, batch.P2, (H, W), num_queries=self.model_cfg.num_queries,
+                                 heading=self.model.heading_coder, topk=d.topk, threshold=d.threshold)
+        for fid, det, n2i, size in zip(batch.frame_ids, dets, batch.net_to_image, batch.image_sizes):
+            self.predictions[fid] = detections_to_objects(det, classes=self.classes, net_to_image=n2i, image_size=size)
+
+    def on_validation_epoch_start(self) -> None:
+        self.predictions = {}
+
+    def validation_step(self, batch: Batch, batch_idx: int) -> None:
+        out, losses = self._losses(batch)
+        self.log("val/loss", losses.total, batch_size=len(batch), sync_dist=True)
+        self._decode(out, batch)
+
+    def on_predict_epoch_start(self) -> None:
+        self.predictions = {}
+
+    def predict_step(self, batch: Batch, batch_idx: int) -> None:
+        out = self.model(batch.images, batch.P2)
+        self._decode(out, batch)
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        params = [p for p in self.model.parameters() if p.requires_grad]
+        opt = torch.optim.AdamW(params, lr=hp.lr, weight_decay=hp.weight_decay)
+        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(hp.decay_epochs), gamma=hp.decay_rate)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

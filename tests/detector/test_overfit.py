@@ -1,0 +1,68 @@
+"""Overfit a tiny detector on a handful of rendered frames; its predictions must then score on them.
+
+Default test: a short run (loss must fall clearly). Slow test (-m slow): the full overfit, which
+must reach high 2D and BEV AP on the training frames with the project's evaluator.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import torch
+from monodetr import build_criterion, build_model, config_from_dict, decode_detections
+
+from plot_train.train.callbacks import kitti_ap
+from plot_train.train.kitti_dataset import KittiDetectionDataset, collate
+from plot_train.train.targets import detections_to_objects
+
+from .conftest import SYN_H, SYN_W
+
+OVERFIT_MODEL = {"d_model": 64, "nheads": 4, "enc_layers": 1, "dec_layers": 2, "dim_feedforward": 128,
+                 "dropout": 0.0, "num_queries": 10, "group_num": 1, "num_classes": 1,
+                 "backbone": {"name": "resnet18", "norm": "group_norm", "freeze_stem": False}}
+
+
+def overfit(root, steps: int, lr: float = 5e-4, seed: int = 0, log=None):
+    """Train on every frame of ``root`` (one batch) for ``steps`` steps; return (losses, AP dict)."""
+    torch.manual_seed(seed)
+    ds = KittiDetectionDataset(root=root, split="all", resolution=(SYN_W, SYN_H), classes=("Car",), augment=None)
+    batch = collate([ds[i] for i in range(len(ds))])
+    cfg = config_from_dict(OVERFIT_MODEL)
+    model, crit = build_model(cfg), build_criterion(cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=1e-4)
+    losses = []
+    t0 = time.time()
+    model.train()
+    for step in range(steps):
+        out = model(batch.images, batch.P2)
+        loss = crit(out, batch.targets, SYN_H).total
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        losses.append(loss.item())
+        if log is not None and step % 25 == 0:
+            log(step, loss.item(), time.time() - t0)
+    model.eval()
+    with torch.no_grad():
+        dets = decode_detections(model(batch.images, batch.P2), batch.P2, (SYN_H, SYN_W), num_queries=cfg.num_queries,
+                                 heading=model.heading_coder, threshold=0.2)
+    pred = {fid: detections_to_objects(d, classes=("Car",), net_to_image=n2i, image_size=size)
+            for fid, d, n2i, size in zip(batch.frame_ids, dets, batch.net_to_image, batch.image_sizes)}
+    gt = {fid: ds.objects(fid) for fid in ds.ids}
+    return losses, kitti_ap(gt, pred, ("Car",), (0.5, 0.3))
+
+
+def test_short_overfit_loss_falls(synthetic_kitti):
+    losses, _ = overfit(synthetic_kitti, steps=15)
+    first, last = sum(losses[:3]) / 3, sum(losses[-3:]) / 3
+    assert last < 0.6 * first, f"loss {first:.2f} -> {last:.2f}"
+
+
+@pytest.mark.slow
+def test_overfit_reaches_high_ap(synthetic_kitti):
+    losses, ap = overfit(synthetic_kitti, steps=400)
+    print({k: v for k, v in ap.items() if "moderate" in k})
+    assert ap["AP2d_R40/Car/0.5/moderate"] > 80, ap
+    assert ap["APbev_R40/Car/0.3/moderate"] > 60, ap

@@ -1,0 +1,43 @@
+"""Window policy: non-overlapping 20-frame windows, short remainders merged, keyframe windows clamped."""
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from plot_train.data.loaders.windows import keyframe_span, window_spans
+
+
+def test_window_spans_examples():
+    # 45 frames, size 20: [0,20) [20,40) and a 5-frame rest, kept (>= min_last 5).
+    assert window_spans(45, 20, 5) == [(0, 20), (20, 40), (40, 45)]
+    # 43 frames: a 3-frame rest is merged into the previous window.
+    assert window_spans(43, 20, 5) == [(0, 20), (20, 43)]
+    assert window_spans(7, 20, 5) == [(0, 7)]
+    assert window_spans(3, 20, 5) == [(0, 3)]
+    assert window_spans(0) == []
+
+
+@given(st.integers(1, 300), st.integers(1, 40), st.integers(1, 10))
+def test_window_spans_cover_without_overlap(n, size, min_last):
+    spans = window_spans(n, size, min_last)
+    assert spans[0][0] == 0 and spans[-1][1] == n
+    for (a, b), (c, _) in zip(spans, spans[1:]):
+        assert b == c and b - a == size
+    last = spans[-1][1] - spans[-1][0]
+    assert last <= size + min_last - 1
+    if len(spans) > 1:
+        assert last >= min(min_last, size)
+
+
+def test_keyframe_span_centred_and_clamped():
+    assert keyframe_span(100, 50, 5) == (48, 53)
+    assert keyframe_span(100, 50, 4) == (49, 53)  # (size-1)//2 = 1 before, 2 after
+    assert keyframe_span(100, 0, 5) == (0, 5)  # shifted at the start
+    assert keyframe_span(100, 99, 5) == (95, 100)  # shifted at the end
+    assert keyframe_span(3, 1, 5) == (0, 3)  # a short drive gives all of it
+
+
+@given(st.integers(1, 200), st.integers(1, 30), st.data())
+def test_keyframe_span_contains_keyframe(n, size, data):
+    c = data.draw(st.integers(0, n - 1))
+    a, b = keyframe_span(n, c, size)
+    assert 0 <= a <= c < b <= n and b - a == min(size, n)

@@ -1,0 +1,138 @@
+"""Benchmark of the MonoDETR-style detector on this machine's CPU (or a GPU with --device cuda).
+
+Prints markdown tables: parameter counts; forward+backward seconds per image (median over
+iterations, training mode with Group-DETR, one synthetic target per image) and the peak resident
+memory of a process that builds and trains the model; optionally the overfit curve on rendered
+frames (loss per step, then KITTI AP on those frames).
+
+    OMP_NUM_THREADS=2 .venv/bin/python tools/bench_detector.py [--configs configs/monodetr_small.yaml ...]
+        [--batch 2] [--iters 5] [--overfit-steps 400]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
+    """Runs in a fresh process (so the peak memory is this config's own)."""
+    import resource
+
+    import torch
+    from monodetr import (
+        EncodedBoxes,
+        build_criterion,
+        build_model,
+        config_from_dict,
+        count_parameters,
+        encode_boxes,
+    )
+
+    from plot_train.train.config import load_config
+
+    cfg_all = load_config(config_path)
+    cfg = config_from_dict(cfg_all.model)
+    W, H = cfg_all.data.resolution
+    torch.manual_seed(0)
+    model = build_model(cfg).to(device).train()
+    crit = build_criterion(cfg)
+    params = count_parameters(model)
+    f = 721.5 * W / 1242
+    P2 = torch.tensor([[f, 0, W / 2, 0.06 * f], [0, f, H / 2, 0], [0, 0, 1, 0]], device=device).expand(batch, 3, 4)
+    images = torch.randn(batch, 3, H, W, device=device)
+    t = encode_boxes(labels=torch.tensor([0]), location=torch.tensor([[1.0, 1.6, 15.0]]),
+                     dims=torch.tensor([[1.5, 1.6, 3.9]]), ry=torch.tensor([0.3]),
+                     boxes2d_px=torch.tensor([[W * 0.5, H * 0.45, W * 0.6, H * 0.65]]), P2=P2[0].cpu(),
+                     image_size=(H, W), heading=model.heading_coder)
+    targets = [t if i % 2 == 0 else EncodedBoxes.empty() for i in range(batch)]
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-5)
+    times = []
+    for i in range(iters + 1):
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        t0 = time.perf_counter()
+        out = model(images, P2)
+        loss = crit(out, targets, H).total
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        if i > 0:  # the first iteration warms up allocators and kernels
+            times.append((time.perf_counter() - t0) / batch)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    res = {"config": config_path, "resolution": f"{W}x{H}", "backbone": cfg.backbone.name, "d_model": cfg.d_model,
+           "params_total": params["total"], "params_backbone": params["backbone"],
+           "sec_per_image": statistics.median(times), "batch": batch, "iters": iters, "peak_rss_mb": peak_mb,
+           "threads": torch.get_num_threads(), "device": device}
+    if device.startswith("cuda"):
+        res["peak_cuda_mb"] = torch.cuda.max_memory_allocated() / 2**20
+    return res
+
+
+def overfit_curve(steps: int) -> tuple[list[tuple[int, float, float]], dict]:
+    import tempfile
+
+    sys.path.insert(0, str(ROOT))
+    from tests.detector.conftest import write_synthetic_kitti
+    from tests.detector.test_overfit import overfit
+
+    curve: list[tuple[int, float, float]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        root = write_synthetic_kitti(Path(tmp), n_frames=4, seed=3)
+        _, ap = overfit(root, steps, log=lambda s, loss, t: curve.append((s, loss, t)))
+    return curve, ap
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--configs", nargs="+", default=["configs/monodetr_small.yaml", "configs/monodetr_kitti.yaml"])
+    p.add_argument("--batch", type=int, default=2)
+    p.add_argument("--iters", type=int, default=5)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--overfit-steps", type=int, default=0)
+    p.add_argument("--_child", default=None, help=argparse.SUPPRESS)
+    a = p.parse_args()
+    if a._child:
+        print(json.dumps(measure(a._child, a.batch, a.iters, a.device)))
+        return 0
+    rows = []
+    for c in a.configs:
+        cmd = [sys.executable, __file__, "--_child", c, "--batch", str(a.batch), "--iters", str(a.iters),
+               "--device", a.device]
+        out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
+        rows.append(json.loads(out.strip().splitlines()[-1]))
+    print("| config | backbone | input | d_model | params (total / backbone) | fwd+bwd s/image (median) | peak RSS MB |"
+          + (" peak CUDA MB |" if a.device.startswith("cuda") else ""))
+    print("|---|---|---|---|---|---|---|" + ("---|" if a.device.startswith("cuda") else ""))
+    for r in rows:
+        line = (f"| {r['config']} | {r['backbone']} | {r['resolution']} | {r['d_model']} | "
+                f"{r['params_total'] / 1e6:.2f} M / {r['params_backbone'] / 1e6:.2f} M | {r['sec_per_image']:.3f} | "
+                f"{r['peak_rss_mb']:.0f} |")
+        if a.device.startswith("cuda"):
+            line += f" {r['peak_cuda_mb']:.0f} |"
+        print(line)
+    print(f"\nbatch {a.batch}, {a.iters} timed iterations after one warm-up, device {a.device}, "
+          f"torch threads {rows[0]['threads']}")
+    if a.overfit_steps:
+        curve, ap = overfit_curve(a.overfit_steps)
+        print("\n| step | loss | seconds |\n|---|---|---|")
+        for s, loss, t in curve:
+            print(f"| {s} | {loss:.3f} | {t:.0f} |")
+        print("\n| metric | AP (%) |\n|---|---|")
+        for k, v in ap.items():
+            if k.endswith("moderate"):
+                print(f"| {k} | {v:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
