@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -78,23 +79,28 @@ def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
     return res
 
 
-def overfit_curve(steps: int) -> tuple[list[tuple[int, float, float]], dict]:
+def overfit_curve(steps: int) -> tuple[list[tuple], dict]:
     import tempfile
 
     sys.path.insert(0, str(ROOT))
     from tests.detector.conftest import write_synthetic_kitti
     from tests.detector.test_overfit import overfit
 
-    curve: list[tuple[int, float, float]] = []
+    curve: list[tuple] = []
+
+    def log(s, loss, t, ap):
+        curve.append((s, loss, t, ap))
+        print(f"step {s} loss {loss:.3f} {t:.0f} s", file=sys.stderr, flush=True)
+
     with tempfile.TemporaryDirectory() as tmp:
         root = write_synthetic_kitti(Path(tmp), n_frames=4, seed=3)
-        _, ap = overfit(root, steps, log=lambda s, loss, t: curve.append((s, loss, t)))
+        _, ap = overfit(root, steps, log=log, eval_every=50)
     return curve, ap
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--configs", nargs="+", default=["configs/monodetr_small.yaml", "configs/monodetr_kitti.yaml"])
+    p.add_argument("--configs", nargs="*", default=["configs/monodetr_small.yaml", "configs/monodetr_kitti.yaml"])
     p.add_argument("--batch", type=int, default=2)
     p.add_argument("--iters", type=int, default=5)
     p.add_argument("--device", default="cpu")
@@ -110,23 +116,27 @@ def main() -> int:
                "--device", a.device]
         out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
         rows.append(json.loads(out.strip().splitlines()[-1]))
-    print("| config | backbone | input | d_model | params (total / backbone) | fwd+bwd s/image (median) | peak RSS MB |"
-          + (" peak CUDA MB |" if a.device.startswith("cuda") else ""))
-    print("|---|---|---|---|---|---|---|" + ("---|" if a.device.startswith("cuda") else ""))
-    for r in rows:
-        line = (f"| {r['config']} | {r['backbone']} | {r['resolution']} | {r['d_model']} | "
-                f"{r['params_total'] / 1e6:.2f} M / {r['params_backbone'] / 1e6:.2f} M | {r['sec_per_image']:.3f} | "
-                f"{r['peak_rss_mb']:.0f} |")
-        if a.device.startswith("cuda"):
-            line += f" {r['peak_cuda_mb']:.0f} |"
-        print(line)
-    print(f"\nbatch {a.batch}, {a.iters} timed iterations after one warm-up, device {a.device}, "
-          f"torch threads {rows[0]['threads']}")
+    if rows:
+        cuda = a.device.startswith("cuda")
+        print("| config | backbone | input | d_model | params (total / backbone) | fwd+bwd s/image (median) | "
+              "peak RSS MB |" + (" peak CUDA MB |" if cuda else ""))
+        print("|---|---|---|---|---|---|---|" + ("---|" if cuda else ""))
+        for r in rows:
+            line = (f"| {r['config']} | {r['backbone']} | {r['resolution']} | {r['d_model']} | "
+                    f"{r['params_total'] / 1e6:.2f} M / {r['params_backbone'] / 1e6:.2f} M | "
+                    f"{r['sec_per_image']:.3f} | {r['peak_rss_mb']:.0f} |")
+            if cuda:
+                line += f" {r['peak_cuda_mb']:.0f} |"
+            print(line)
+        print(f"\nbatch {a.batch}, {a.iters} timed iterations after one warm-up, device {a.device}, "
+              f"torch threads {rows[0]['threads']}, load average {os.getloadavg()[0]:.1f} at the end")
     if a.overfit_steps:
         curve, ap = overfit_curve(a.overfit_steps)
-        print("\n| step | loss | seconds |\n|---|---|---|")
-        for s, loss, t in curve:
-            print(f"| {s} | {loss:.3f} | {t:.0f} |")
+        k2d, kbev = "AP2d_R40/Car/0.5/moderate", "APbev_R40/Car/0.3/moderate"
+        print(f"\n| step | loss | seconds | {k2d} | {kbev} |\n|---|---|---|---|---|")
+        for s, loss, t, step_ap in curve:
+            a2, ab = (f"{step_ap[k2d]:.1f}", f"{step_ap[kbev]:.1f}") if step_ap else ("", "")
+            print(f"| {s} | {loss:.3f} | {t:.0f} | {a2} | {ab} |")
         print("\n| metric | AP (%) |\n|---|---|")
         for k, v in ap.items():
             if k.endswith("moderate"):

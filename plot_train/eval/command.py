@@ -29,6 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--classes", nargs="+", default=["Car", "Pedestrian"])
     parser.add_argument("--iou", nargs="+", default=["0.5", "0.3"],
                         help="IoU thresholds, the same for 2D/BEV/3D (JSON keys as typed)")
+    parser.add_argument("--class-iou", nargs="+", default=None, metavar="CLASS:IOU[,IOU]",
+                        help="per-class IoU thresholds overriding --iou, e.g. Car:0.7 Pedestrian:0.5 "
+                             "(the official set)")
     parser.add_argument("--ranges", nargs="*", default=None, metavar="BIN",
                         help="range breakdown by GT / detection BEV distance; bins like 0-30 30-50 50+ "
                              "(no value: those three)")
@@ -95,8 +98,21 @@ def _run_kitti(args) -> int:
     names = list_frames(args.gt, args.split)
     gt = load_label_folder(args.gt, names, detections=False)
     det = load_label_folder(args.pred, names, detections=True, default_score=args.default_score)
+    class_iou = None
+    if args.class_iou:
+        class_iou = {}
+        for item in args.class_iou:
+            cls, _, vals = item.partition(":")
+            try:
+                class_iou[cls] = tuple((float(v), v) for v in vals.split(",") if v)
+            except ValueError:
+                print(f"error: bad --class-iou entry {item!r}: use CLASS:IOU[,IOU]", file=sys.stderr)
+                return 2
+            if not class_iou[cls]:
+                print(f"error: bad --class-iou entry {item!r}: use CLASS:IOU[,IOU]", file=sys.stderr)
+                return 2
     cfg = KittiEvalConfig(classes=tuple(args.classes), iou_thresholds=thresholds,
-                          iou_labels=tuple(args.iou), ranges=ranges)
+                          iou_labels=tuple(args.iou), ranges=ranges, class_iou=class_iou)
     res = evaluate_kitti(gt, det, cfg)
     print(f"{len(names)} frames, {len(gt)} ground-truth rows, {len(det)} detections\n")
     print(report.paper_table(res, "R40"))

@@ -60,6 +60,8 @@ class KittiEvalConfig:
             ``str(threshold)``.
         metrics: subset of ("bbox", "bev", "3d").
         ranges: BEV-distance bins in metres for the range breakdown, or None.
+        class_iou: optional per-class override ``{class: ((threshold, label), ...)}``, e.g. the
+            official set ``{"Car": ((0.7, "0.7"),), "Pedestrian": ((0.5, "0.5"),)}``.
     """
 
     classes: tuple[str, ...] = ("Car", "Pedestrian")
@@ -67,6 +69,13 @@ class KittiEvalConfig:
     iou_labels: tuple[str, ...] | None = None
     metrics: tuple[str, ...] = METRICS
     ranges: tuple[tuple[float, float], ...] | None = None
+    class_iou: dict | None = None
+
+    def thresholds_for(self, cls: str) -> list[tuple[float, str]]:
+        """(threshold, label) pairs evaluated for ``cls``."""
+        if self.class_iou and cls in self.class_iou:
+            return [(float(t), str(lab)) for t, lab in self.class_iou[cls]]
+        return list(zip(self.iou_thresholds, self.iou_labels))
 
     def __post_init__(self) -> None:
         self.classes = tuple(self.classes)
@@ -124,7 +133,7 @@ class KittiEvalResult:
             if "bbox" in self.config.metrics:
                 entry["aos"] = {"R40": {}, "R11": {}}
             for metric in metric_order:
-                for lab in self.config.iou_labels:
+                for _, lab in self.config.thresholds_for(cls):
                     cs = [self.curves[(cls, metric, lab, d, range_label)] for d in DIFFICULTIES]
                     entry[metric]["R40"][lab] = [_r(c.ap_r40) for c in cs]
                     entry[metric]["R11"][lab] = [_r(c.ap_r11) for c in cs]
@@ -237,7 +246,7 @@ def evaluate_kitti(gt: LabelSet, det: LabelSet, config: KittiEvalConfig | None =
             ov = pairwise_overlap(_overlap_input(gt, metric, pi), _overlap_input(det, metric, pj), metric)
             ov_dc = pairwise_overlap(_overlap_input(det, metric, dcj), _overlap_input(gt, metric, dci),
                                      metric, mode="a")
-            for thr, lab in zip(config.iou_thresholds, config.iou_labels):
+            for thr, lab in config.thresholds_for(cls):
                 graph = kitti_match.build_graph(pi, pj, ov, thr, len(gt), len(det))
                 in_dc = np.zeros(len(det), dtype=bool)
                 in_dc[dcj[ov_dc > thr]] = True

@@ -13,17 +13,25 @@ def _fmt(v) -> str:
 
 
 def paper_table(result: KittiEvalResult, recall: str = "R40", range_label: str | None = None) -> str:
-    """The paper's layout (tab1_kitti): one row per class, AP_BEV / AP_3D per IoU, Easy / Mod. / Hard."""
+    """The paper's layout (tab1_kitti): one row per class, AP_BEV / AP_3D per IoU, Easy / Mod. / Hard.
+
+    Classes evaluated at different IoU thresholds (``class_iou``) get a table each.
+    """
     js = result.to_json(range_label)
-    labs = result.config.iou_labels
     metrics = [m for m in ("bev", "3d") if m in result.config.metrics]
-    head = ["Class"] + [f"{_NAMES[m]}@{lab} {d}" for lab in labs for m in metrics for d in _DIFF]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for cls, entry in js.items():
-        row = [cls] + [_fmt(v) for lab in labs for m in metrics for v in entry[m][recall][lab]]
-        lines.append("| " + " | ".join(row) + " |")
+    groups: dict[tuple, list[str]] = {}
+    for cls in js:
+        groups.setdefault(tuple(lab for _, lab in result.config.thresholds_for(cls)), []).append(cls)
     title = f"KITTI AP ({recall}{', range ' + range_label + ' m' if range_label else ''})"
-    return f"**{title}**\n\n" + "\n".join(lines)
+    blocks = []
+    for labs, classes in groups.items():
+        head = ["Class"] + [f"{_NAMES[m]}@{lab} {d}" for lab in labs for m in metrics for d in _DIFF]
+        lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for cls in classes:
+            row = [cls] + [_fmt(v) for lab in labs for m in metrics for v in js[cls][m][recall][lab]]
+            lines.append("| " + " | ".join(row) + " |")
+        blocks.append("\n".join(lines))
+    return f"**{title}**\n\n" + "\n\n".join(blocks)
 
 
 def full_table(result: KittiEvalResult, range_label: str | None = None) -> str:

@@ -103,8 +103,8 @@ CLEAN = SimPreset("clean", DepthNoise(), DetectorNoise(), TrackerNoise())
 # with GT depth <= 80 m; detector recall ~66 / 60 / 48 % at 0-30 / 30-50 / 50+ m.
 DEFAULT = SimPreset(
     "default",
-    DepthNoise(base_rel=0.073, scale_bias=0.03, edge_blur=1.5, focal_error=0.03),
-    DetectorNoise(p_near=0.72, range_slope=0.0035, p_min=0.05, p_max=0.97, occlusion_power=0.9,
+    DepthNoise(base_rel=0.071, scale_bias=0.03, edge_blur=1.5, focal_error=0.03),
+    DetectorNoise(p_near=0.70, range_slope=0.0025, p_min=0.05, p_max=0.97, occlusion_power=0.6,
                   track_spread=0.2, min_pixels=40, boundary_px=2.0, bleed_prob=0.05, fp_rate=0.3,
                   flip_prob=0.03, score_mean=0.8, score_std=0.1, score_range_slope=0.004),
     TrackerNoise(pixel_sigma=0.5, drift_sigma=0.12, lose_prob=0.15, false_visible=0.02, false_occluded=0.03),

@@ -37,12 +37,20 @@ class FrameBox:
     flags: list[str] = field(default_factory=list)
 
 
-def fit_extents(points: np.ndarray, ry: float, low: float, high: float):
-    """Per-frame fit: (centre_xz-location (3,) bottom centre, size (3,) h w l) of ``points`` at yaw ry."""
+def fit_extents(points: np.ndarray, ry: float, low: float, high: float, height_low: float | None = None,
+                height_high: float | None = None):
+    """Per-frame fit: (bottom centre (3,), size (3,) h w l) of ``points`` at yaw ry.
+
+    Horizontal extents (l, w) use the ``low``..``high`` percentiles, the height its own
+    ``height_low``..``height_high`` (default the same): fused monocular clouds are smeared along
+    the viewing rays (horizontal), not vertically, so the horizontal trim must be stronger.
+    """
     R = G.yaw_to_matrix(ry)
     local = points @ R  # coordinates along object x (l), camera y, object z (w)
     lo = np.percentile(local, low, axis=0)
     hi = np.percentile(local, high, axis=0)
+    lo[1] = np.percentile(local[:, 1], low if height_low is None else height_low)
+    hi[1] = np.percentile(local[:, 1], high if height_high is None else height_high)
     bottom_local = np.array([(lo[0] + hi[0]) / 2, hi[1], (lo[2] + hi[2]) / 2])
     size = np.array([hi[1] - lo[1], hi[2] - lo[2], hi[0] - lo[0]])  # h, w, l
     return R @ bottom_local, size
@@ -62,7 +70,8 @@ def fit_track_boxes(clouds: dict[int, np.ndarray], yaws: dict[int, float], cls: 
         if t not in yaws:
             continue
         if len(pts) >= cfg.min_box_points:
-            bottom, size = fit_extents(pts, yaws[t], cfg.extent_low, cfg.extent_high)
+            bottom, size = fit_extents(pts, yaws[t], cfg.extent_low, cfg.extent_high, cfg.height_low,
+                                           cfg.height_high)
             if pad_px > 0:
                 m = pad_px * float(np.median(pts[:, 2])) / fy
                 bottom = bottom + np.array([0.0, m, 0.0])

@@ -89,8 +89,9 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
         if common.sum() < 3:
             return None, int(common.sum())
         src, dst = pts[a][common], pts[b][common]
-        # monocular depth noise grows with depth (sigma ~ z or z^2): weight the fit by 1 / z^2
-        w = 1.0 / np.maximum(np.minimum(src[:, 2], dst[:, 2]), 1.0) ** 2
+        # monocular depth noise grows with depth: weight the fit by 1 / z (a compromise: 1 / z^2, the
+        # inverse variance, lets a few near points, e.g. an undetected moving car, dominate)
+        w = 1.0 / np.maximum(np.minimum(src[:, 2], dst[:, 2]), 1.0)
         reg = _adaptive_ransac(src, dst, w, with_scale=with_scale, threshold=threshold, iterations=iterations,
                                seed=seed + 7919 * a + b)
         return reg, int(common.sum())

@@ -86,8 +86,10 @@ class PlotConfig:
     recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
 
     # --- box fitting ---
-    extent_low: float = 1.0  # percentile
-    extent_high: float = 99.0  # percentile
+    extent_low: float = 5.0  # percentile, horizontal extents (l, w): fused monocular clouds smear along rays
+    extent_high: float = 95.0  # percentile
+    height_low: float = 1.0  # percentile, height (top)
+    height_high: float = 99.0  # percentile, height (bottom = the cloud's lowest points)
     min_box_points: int = 10  # fewer points -> prior fallback (flagged) or no box
     size_prior_fallback: bool = True
     complete_flat_axes: bool = True  # an axis seen under this fraction of the prior (one face only) takes
@@ -125,6 +127,8 @@ class PlotConfig:
             bad("outlier_filter", f"must be one of {OUTLIER_FILTERS}")
         if not 0 <= self.extent_low < self.extent_high <= 100:
             bad("extent_low", "need 0 <= extent_low < extent_high <= 100")
+        if not 0 <= self.height_low < self.height_high <= 100:
+            bad("height_low", "need 0 <= height_low < height_high <= 100")
         for k, v in self.size_priors.items():
             if len(v) != 3 or min(v) <= 0:
                 raise ValueError(f"{source}: field 'size_priors.{k}' must be three positive (h, w, l) metres")

@@ -1,1 +1,10 @@
-"""pseudo"""
+"""The PseudoLabelDataset and its label cache: PLOT labels made on the fly for detector training."""
+
+from __future__ import annotations
+
+
+def build_label_source(cfg, data_root, split, pseudo=None):
+    """See :func:`plot_train.pseudo.source.build_label_source` (imported lazily: it pulls in PLOT)."""
+    from plot_train.pseudo.source import build_label_source as build
+
+    return build(cfg, data_root, split, pseudo)

@@ -23,8 +23,23 @@ OVERFIT_MODEL = {"d_model": 64, "nheads": 4, "enc_layers": 1, "dec_layers": 2, "
                  "backbone": {"name": "resnet18", "norm": "group_norm", "freeze_stem": False}}
 
 
-def overfit(root, steps: int, lr: float = 5e-4, seed: int = 0, log=None):
-    """Train on every frame of ``root`` (one batch) for ``steps`` steps; return (losses, AP dict)."""
+def _evaluate(model, cfg, ds, batch):
+    model.eval()
+    with torch.no_grad():
+        dets = decode_detections(model(batch.images, batch.P2), batch.P2, (SYN_H, SYN_W), num_queries=cfg.num_queries,
+                                 heading=model.heading_coder, threshold=0.2)
+    model.train()
+    pred = {fid: detections_to_objects(d, classes=("Car",), net_to_image=n2i, image_size=size)
+            for fid, d, n2i, size in zip(batch.frame_ids, dets, batch.net_to_image, batch.image_sizes)}
+    gt = {fid: ds.objects(fid) for fid in ds.ids}
+    return kitti_ap(gt, pred, ("Car",), (0.5, 0.3))
+
+
+def overfit(root, steps: int, lr: float = 1e-3, seed: int = 0, log=None, eval_every: int = 0):
+    """Train on every frame of ``root`` (one batch) for ``steps`` steps; return (losses, AP dict).
+
+    ``log(step, loss, seconds, ap_or_None)`` is called every 25 steps (with AP every ``eval_every``).
+    """
     torch.manual_seed(seed)
     ds = KittiDetectionDataset(root=root, split="all", resolution=(SYN_W, SYN_H), classes=("Car",), augment=None)
     batch = collate([ds[i] for i in range(len(ds))])
@@ -43,15 +58,9 @@ def overfit(root, steps: int, lr: float = 5e-4, seed: int = 0, log=None):
         opt.step()
         losses.append(loss.item())
         if log is not None and step % 25 == 0:
-            log(step, loss.item(), time.time() - t0)
-    model.eval()
-    with torch.no_grad():
-        dets = decode_detections(model(batch.images, batch.P2), batch.P2, (SYN_H, SYN_W), num_queries=cfg.num_queries,
-                                 heading=model.heading_coder, threshold=0.2)
-    pred = {fid: detections_to_objects(d, classes=("Car",), net_to_image=n2i, image_size=size)
-            for fid, d, n2i, size in zip(batch.frame_ids, dets, batch.net_to_image, batch.image_sizes)}
-    gt = {fid: ds.objects(fid) for fid in ds.ids}
-    return losses, kitti_ap(gt, pred, ("Car",), (0.5, 0.3))
+            ap = _evaluate(model, cfg, ds, batch) if eval_every and step % eval_every == 0 else None
+            log(step, loss.item(), time.time() - t0, ap)
+    return losses, _evaluate(model, cfg, ds, batch)
 
 
 def test_short_overfit_loss_falls(synthetic_kitti):
@@ -62,7 +71,7 @@ def test_short_overfit_loss_falls(synthetic_kitti):
 
 @pytest.mark.slow
 def test_overfit_reaches_high_ap(synthetic_kitti):
-    losses, ap = overfit(synthetic_kitti, steps=400)
+    losses, ap = overfit(synthetic_kitti, steps=300)
     print({k: v for k, v in ap.items() if "moderate" in k})
     assert ap["AP2d_R40/Car/0.5/moderate"] > 80, ap
     assert ap["APbev_R40/Car/0.3/moderate"] > 60, ap

@@ -77,3 +77,20 @@ def test_real_clip_reference_moves_forward():
     # The ego car creeps forward: camera +z grows a little every frame (0.05-0.5 m per 0.1 s).
     assert np.all(np.diff(z) > 0.05) and np.all(np.diff(z) < 0.5)
     assert min(ref["fitness"]) > 0.9 and len(ref["boxes"][0]) >= 3 and min(ref["n_removed"]) > 1000
+
+
+def test_trajectory_errors_on_known_trajectories():
+    from plot_train.data.loaders.lidar_odometry import trajectory_errors
+
+    ref = np.repeat(np.eye(4)[None], 6, axis=0)
+    ref[:, 2, 3] = np.arange(6) * 1.0  # 1 m per frame forward
+    a = np.radians(10)
+    G = np.eye(4)
+    G[:3, :3] = [[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]
+    G[:3, 3] = (3.0, -1.0, 2.0)
+    moved = G @ ref  # the same trajectory in another world frame: no error after alignment
+    e = trajectory_errors(moved, ref)
+    assert e["ate_m"] < 1e-9 and e["rte_m"] < 1e-9 and e["rre_deg"] < 1e-6
+    longer = ref.copy()
+    longer[:, 2, 3] *= 1.1  # 10 % too far each frame: relative error 0.1 m per frame
+    assert trajectory_errors(longer, ref)["rte_m"] == pytest.approx(0.1)

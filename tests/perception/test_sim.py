@@ -75,7 +75,7 @@ def test_depth_noise_statistics(seq, world):
         d = gt.depth(t).astype(np.float64)
         v = d > 0
         r = SimDepth(world, _depth_only(range_noise=0.04)).estimate(frames[t]).depth
-        rel.append((r[v] / d[v] - 1.0))
+        rel.append(r[v] / d[v] - 1.0)
         j = SimDepth(world, _depth_only(temporal_jitter=0.04)).estimate(frames[t]).depth
         jitter.append(np.median(j[v] / d[v]))
         p = SimDepth(world, _depth_only(patch_noise=0.3)).estimate(frames[t]).depth

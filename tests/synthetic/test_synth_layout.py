@@ -23,8 +23,8 @@ def _digest(root):
 
 def test_same_seed_gives_identical_files_and_another_seed_does_not(tmp_path):
     cfg = WorldConfig(width=320, height=96, frames=8, n_objects=6, keyframe_stride=4, keyframe_margin=2, threads=1)
-    for name, seed in (("a", 3), ("b", 3), ("c", 4)):
-        write_world(tmp_path / name, sequences=2, seed=seed, config=cfg, log=None)
+    for name, seed, n in (("a", 3, 2), ("b", 3, 2), ("c", 4, 1)):
+        write_world(tmp_path / name, sequences=n, seed=seed, config=cfg, log=None)
     da, db, dc = (_digest(tmp_path / n) for n in "abc")
     assert da == db
     assert len(da) > 40

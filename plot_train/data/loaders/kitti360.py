@@ -14,7 +14,8 @@ with SEQ = ``2013_05_28_drive_XXXX_sync``. Split (VSRD / MonoSOWA protocol): tra
 Poses: ``cam0_to_world.txt`` covers only the frames where the vehicle moved, so the sequence's
 ``poses`` (cam_t -> cam_0 of its first frame) are set only when every loaded frame has one;
 otherwise ``meta['cam0_to_world']`` holds {frame: (4, 4)} for the frames that do.
-The 3D boxes (``data_3d_bboxes/*.xml``) are NOT converted yet (see docs/bench/loaders.md).
+The 3D boxes (``ROOT/data_3d_bboxes/train/SEQ.xml``, path in ``meta['boxes_path']`` when present)
+convert to KITTI labels with :func:`plot_train.data.loaders.kitti360_boxes.sequence_labels`.
 """
 
 from __future__ import annotations
@@ -112,6 +113,11 @@ def load_kitti360_sequence(root: str | os.PathLike, sequence: str | int, *, came
         offset[:3, 3] = np.linalg.solve(K, P[:, 3])
         velo_to_cam = offset @ to4x4(R_rect) @ np.linalg.inv(cam_to_velo)
     meta = {"layout": "kitti360", "camera": camera, "P_rect": P, "R_rect": R_rect, "root": root}
+    for sub in ("train", "train_full", "test"):
+        boxes_path = root / "data_3d_bboxes" / sub / f"{name}.xml"
+        if boxes_path.is_file():
+            meta["boxes_path"] = boxes_path
+            break
     poses = None
     pose_path = root / "data_poses" / name / "cam0_to_world.txt"
     if pose_path.is_file():

@@ -208,3 +208,47 @@ def _image_size(rec) -> tuple[int, int]:
     if img is None:
         raise FileNotFoundError(f"image not readable: {rec.image_path}")
     return int(img.shape[0]), int(img.shape[1])
+
+
+def trajectory_errors(poses_est: np.ndarray, poses_ref: np.ndarray) -> dict:
+    """Errors of an estimated trajectory against a reference, both (T, 4, 4) cam_t -> cam_0.
+
+    ``ate_m``: RMSE of camera positions after the rigid (SE(3), no scale) Umeyama alignment of the
+    estimate onto the reference; ``rte_m`` / ``rre_deg``: mean per-frame relative translation /
+    rotation error of consecutive motions (inv(P_t) P_{t+1}), no alignment needed.
+    """
+    from plot_train.geometry.registration import umeyama
+
+    est, ref = np.asarray(poses_est, np.float64), np.asarray(poses_ref, np.float64)
+    if est.shape != ref.shape or est.ndim != 3:
+        raise ValueError(f"trajectories must both be (T, 4, 4), got {est.shape} and {ref.shape}")
+    reg = umeyama(est[:, :3, 3], ref[:, :3, 3])
+    aligned = est[:, :3, 3] @ reg.R.T + reg.t if reg.ok else est[:, :3, 3]
+    ate = float(np.sqrt(np.mean(np.sum((aligned - ref[:, :3, 3]) ** 2, axis=1))))
+    rte, rre = [], []
+    for t in range(len(est) - 1):
+        de = np.linalg.inv(est[t]) @ est[t + 1]
+        dr = np.linalg.inv(ref[t]) @ ref[t + 1]
+        err = np.linalg.inv(dr) @ de
+        rte.append(float(np.linalg.norm(err[:3, 3])))
+        cos = np.clip((np.trace(err[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+        rre.append(float(np.degrees(np.arccos(cos))))
+    return {"ate_m": ate, "rte_m": float(np.mean(rte)) if rte else 0.0, "rre_deg": float(np.mean(rre)) if rre else 0.0}
+
+
+def write_lidar_boxes(reference: dict, sequence, out_dir) -> list:
+    """Write the per-frame vehicle-cluster boxes of :func:`lidar_reference_trajectory` as KITTI
+    ``label_2``-style files (``out_dir/<frame index 10 digits>.txt``, class Car, 3D fields unset),
+    the input of ``--segmenter boxes --boxes out_dir``. Returns the written paths."""
+    from pathlib import Path
+
+    from plot_train.data.kitti.labels import write_label_file
+    from plot_train.data.kitti.objects import KittiObject
+
+    out = Path(out_dir)
+    paths = []
+    for rec, boxes in zip(sequence.records, reference["boxes"]):
+        path = out / f"{rec.key[1]:010d}.txt"
+        write_label_file(path, [KittiObject(type="Car", bbox=b, score=1.0) for b in boxes])
+        paths.append(path)
+    return paths

@@ -1,6 +1,7 @@
 """``plot-train synth``: write a synthetic driving world in the KITTI raw / tracking and object layouts.
 
     plot-train synth --out DIR --sequences N --frames T --seed S [--resolution W H] [--objects K]
+    plot-train synth --out DIR --replay-kitti-tracking KITTI/tracking/training --sequence 0001 [0004 ...]
 
 The same arguments give byte-identical files. The layout is documented in
 :mod:`plot_train.data.synthetic.writer`.
@@ -14,7 +15,8 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output folder (created; existing files are overwritten)")
     parser.add_argument("--sequences", type=int, default=4, help="number of sequences (default 4)")
-    parser.add_argument("--frames", type=int, default=60, help="frames per sequence at 10 Hz (default 60)")
+    parser.add_argument("--frames", type=int, default=None,
+                        help="frames per sequence at 10 Hz (default 60; with --replay-kitti-tracking: all)")
     parser.add_argument("--seed", type=int, default=0, help="world seed (default 0)")
     parser.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"), default=(1242, 375),
                         help="image size in pixels; intrinsics are KITTI's scaled to it (default 1242 375)")
@@ -22,6 +24,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--keyframe-stride", type=int, default=10,
                         help="object-layout keyframe every this many frames (default 10)")
     parser.add_argument("--threads", type=int, default=0, help="ray-casting threads, 0 = automatic")
+    parser.add_argument("--replay-kitti-tracking", metavar="DIR", default=None,
+                        help="replay real traffic: a KITTI tracking training folder (label_02/, oxts/, calib/)")
+    parser.add_argument("--sequence", nargs="+", default=None, metavar="NNNN",
+                        help="the KITTI tracking sequence(s) to replay (with --replay-kitti-tracking)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -30,7 +36,14 @@ def run(args: argparse.Namespace) -> int:
 
     if args.sequences < 1:
         raise SystemExit("plot-train synth: --sequences must be >= 1")
-    cfg = WorldConfig(width=args.resolution[0], height=args.resolution[1], frames=args.frames,
+    replay = None
+    if args.replay_kitti_tracking or args.sequence:
+        if not (args.replay_kitti_tracking and args.sequence):
+            raise SystemExit("plot-train synth: --replay-kitti-tracking DIR and --sequence NNNN go together")
+        replay = (args.replay_kitti_tracking, [s.zfill(4) for s in args.sequence])
+    frames = args.frames if args.frames is not None else 60
+    cfg = WorldConfig(width=args.resolution[0], height=args.resolution[1], frames=frames,
                       n_objects=args.objects, keyframe_stride=args.keyframe_stride, threads=args.threads)
-    write_world(args.out, sequences=args.sequences, seed=args.seed, config=cfg)
+    write_world(args.out, sequences=args.sequences, seed=args.seed, config=cfg, replay=replay,
+                replay_frames=args.frames)
     return 0

@@ -20,7 +20,15 @@ from pathlib import Path
 import numpy as np
 
 from plot_train.data.synthetic.config import WorldConfig
-from plot_train.data.synthetic.world import LANE_WIDTH, Agent, Road, World, _car_colour, wrap_angle, yaw_matrix
+from plot_train.data.synthetic.world import (
+    LANE_WIDTH,
+    Agent,
+    Road,
+    World,
+    _car_colour,
+    wrap_angle,
+    yaw_matrix,
+)
 
 
 def _level_poses(cam_to_cam0: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]:

@@ -215,22 +215,38 @@ def write_object_layout(out: Path, seq_names: list[str], cfg: WorldConfig, seed:
     return {"keyframes": len(entries), "train": len(train), "val": len(val), "val_sequences": sorted(val_seqs)}
 
 
-def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConfig, log=print) -> dict:
-    """Generate, render and write ``sequences`` sequences and the object layout under ``out``."""
+def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConfig, log=print,
+                replay: tuple[str | Path, list[str]] | None = None, replay_frames: int | None = None) -> dict:
+    """Generate, render and write ``sequences`` sequences and the object layout under ``out``.
+
+    With ``replay = (tracking_dir, [NNNN, ...])`` the sequences instead replay those KITTI
+    tracking sequences (:mod:`plot_train.data.synthetic.replay`), named as in KITTI, each
+    ``replay_frames`` long (None: all its frames); ``sequences`` is then ignored.
+    """
     import time
 
     out = Path(out)
-    names = [sequence_name(i) for i in range(sequences)]
-    seeds = [sequence_seed(seed, i) for i in range(sequences)]
+    if replay is None:
+        names = [sequence_name(i) for i in range(sequences)]
+        seeds = [sequence_seed(seed, i) for i in range(sequences)]
+    else:
+        names = [str(n) for n in replay[1]]
+        seeds = [sequence_seed(seed, i) for i in range(len(names))]
     atomic_write_json(out / "world.json", {
         "seed": int(seed), "config": config.to_dict(),
         "sequences": {n: s for n, s in zip(names, seeds)},
+        "replay": None if replay is None else {"tracking_dir": str(replay[0]), "sequences": names},
         "layout": "plot-train synthetic v1",
     })
     summaries = []
     t0 = time.perf_counter()
     for name, s in zip(names, seeds):
-        world = generate_world(s, config)
+        if replay is None:
+            world = generate_world(s, config)
+        else:
+            from plot_train.data.synthetic.replay import replay_world
+
+            world = replay_world(replay[0], name, config, seed=s, frames=replay_frames)
         summ = write_sequence(out / "sequences" / name, world, log=log)
         summaries.append(summ)
         if log:

@@ -1,0 +1,192 @@
+"""PLOT labels as a detector label source: frame id -> KITTI objects, made on the fly or cached.
+
+:class:`PlotLabelSource` is what :class:`plot_train.train.kitti_dataset.KittiDetectionDataset`
+calls for each training frame (``label_source(frame_id)``). On a cache hit it reads the window's
+entry; on a miss it builds the window, runs the perception backends and the PLOT labeler
+(:func:`plot_train.plot.pipeline.label_window`) and stores the whole window, so the other
+keyframes of that window are hits. It is picklable: perception backends are built lazily, once
+per process, so it works inside DataLoader workers and DDP ranks, which all share one cache
+folder (see :mod:`plot_train.pseudo.cache` for the locking and torn-entry rules).
+
+With ``labels_dir`` (the output of ``plot-train label``), frames are read from those files
+instead: pre-labeling and labeling on the fly give the same data (a test checks it).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.pseudo.cache import LabelCache, cache_key
+from plot_train.pseudo.serialize import body_frame_objects, labels_to_body
+from plot_train.pseudo.windows import WindowSpec
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class PseudoSettings:
+    """The ``pseudo:`` section of a training config.
+
+    ``cache``: the label-cache folder shared by all workers / ranks / shards;
+    ``window_mode``: ``sequence`` | ``keyframe`` (see :mod:`plot_train.pseudo.windows`);
+    ``window``: frames per window (the paper: 20);
+    ``plot``: :class:`plot_train.plot.config.PlotConfig` overrides;
+    ``perception``: keyword arguments of :func:`plot_train.perception.registry.build_perception`
+    (the simulated backends on the synthetic world by default: segmenter and depth ``sim``, the
+    real OpenCV flow tracker); ``labels_dir``: read pre-made ``plot-train label`` output instead.
+    """
+
+    cache: str = "runs/label_cache"
+    window_mode: str = "sequence"
+    window: int = 20
+    plot: dict = field(default_factory=dict)
+    perception: dict = field(default_factory=lambda: {"segmenter": "sim", "depth": "sim", "tracker": "flow",
+                                                      "segmenter_options": {"preset": "default"},
+                                                      "depth_options": {"preset": "default"}})
+    labels_dir: str | None = None
+
+    @staticmethod
+    def from_dict(values: dict | None, where: str = "pseudo") -> "PseudoSettings":
+        import dataclasses
+
+        values = dict(values or {})
+        known = {f.name for f in dataclasses.fields(PseudoSettings)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown key(s) in {where}: {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+        s = PseudoSettings(**values)
+        from plot_train.pseudo.windows import WINDOW_MODES
+
+        if s.window_mode not in WINDOW_MODES:
+            raise ValueError(f"{where}.window_mode = {s.window_mode!r}: expected one of {WINDOW_MODES}")
+        if int(s.window) < 1:
+            raise ValueError(f"{where}.window = {s.window}: must be >= 1")
+        return s
+
+
+class PlotLabelSource:
+    """Callable ``frame_id -> list[KittiObject]`` over PLOT labels of the frame's window.
+
+    ``specs`` maps each frame id to its :class:`WindowSpec`; ``plot_config`` is a plain dict of
+    PlotConfig values; ``perception`` the keyword arguments of ``build_perception``.
+    """
+
+    def __init__(self, *, specs: dict[str, WindowSpec], cache_dir: str | os.PathLike, plot_config: dict,
+                 perception: dict, labels_dir: str | os.PathLike | None = None) -> None:
+        from plot_train.plot.config import PlotConfig
+
+        self.specs = dict(specs)
+        self.cache_dir = str(cache_dir)
+        self.plot_config = PlotConfig.from_dict(plot_config, source="pseudo.plot").to_dict()
+        self.perception_kwargs = dict(perception)
+        self.labels_dir = None if labels_dir is None else str(labels_dir)
+        self._perception = None
+        self._cache: LabelCache | None = None
+        self.seconds_labeling = 0.0
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_perception"] = None  # backends (and open files / models) are rebuilt per process
+        state["_cache"] = None
+        return state
+
+    @property
+    def cache(self) -> LabelCache:
+        if self._cache is None:
+            self._cache = LabelCache(self.cache_dir)
+        return self._cache
+
+    def perception(self):
+        if self._perception is None:
+            from plot_train.perception.registry import build_perception
+
+            kwargs = dict(self.perception_kwargs)
+            roots = {s.root for s in self.specs.values() if s.layout == "synthetic"}
+            if roots and "world" not in kwargs:
+                if len(roots) > 1:
+                    raise ValueError(f"one label source spans several synthetic worlds: {sorted(roots)}")
+                kwargs["world"] = roots.pop()
+            self._perception = build_perception(**kwargs)
+        return self._perception
+
+    def backends_identity(self) -> dict:
+        return self.perception().identity()
+
+    def key_of(self, spec: WindowSpec) -> str:
+        return cache_key(spec.identity(), self.plot_config, self.backends_identity())
+
+    def window_body(self, spec: WindowSpec) -> tuple[dict, bool]:
+        """The cache body of ``spec``'s window (labeled now on a miss) and whether it was a hit."""
+
+        def compute() -> dict:
+            from plot_train.plot.config import PlotConfig
+            from plot_train.plot.pipeline import label_window
+
+            t0 = time.perf_counter()
+            window = spec.load()
+            labels = label_window(window, self.perception(), PlotConfig.from_dict(self.plot_config))
+            self.seconds_labeling += time.perf_counter() - t0
+            return labels_to_body(labels, spec.identity())
+
+        return self.cache.get_or_compute(self.key_of(spec), compute)
+
+    def __call__(self, frame_id: str) -> list[KittiObject]:
+        spec = self.specs.get(frame_id)
+        if spec is None:
+            raise KeyError(f"frame {frame_id} has no PLOT window (not in the training split?)")
+        if self.labels_dir is not None:
+            from plot_train.pseudo.prelabeled import read_prelabeled
+
+            return read_prelabeled(self.labels_dir, frame_id, spec)
+        body, _ = self.window_body(spec)
+        return body_frame_objects(body, spec.keyframe, where=str(self.cache.path(self.key_of(spec))))
+
+    def prefetch(self, progress: bool = True) -> dict[str, Any]:
+        """Label every window of ``specs`` now (each once); returns counts for a summary table."""
+        unique: dict[tuple, WindowSpec] = {}
+        for s in self.specs.values():
+            unique.setdefault(tuple(sorted(s.identity().items())), s)
+        hits = misses = 0
+        t0 = time.perf_counter()
+        items = list(unique.values())
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(items, desc="PLOT labeling", unit="window")
+        for spec in bar if bar is not None else items:
+            _, hit = self.window_body(spec)
+            hits += int(hit)
+            misses += int(not hit)
+        return {"windows": len(items), "cache hits": hits, "labeled now": misses,
+                "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: dict | None = None) -> PlotLabelSource:
+    """The PLOT label source for the training split of the KITTI object folder ``data_root``.
+
+    ``cfg`` is the training config (its ``pseudo`` section is read when ``pseudo`` is None).
+    """
+    from plot_train.pseudo.windows import read_split_ids, synthetic_keyframe_specs, synthetic_world_root
+
+    if pseudo is None:
+        pseudo = getattr(cfg, "pseudo", None)
+    settings = PseudoSettings.from_dict(pseudo)
+    root = Path(data_root)
+    ids = read_split_ids(root, split)
+    world = synthetic_world_root(root)
+    if world is None:
+        raise ValueError(
+            f"{root}: --pseudo plot labels the synthetic world's object layout (WORLD/object/training); "
+            "for KITTI, label the raw drives with `plot-train label --layout kitti-object` and train with --pseudo DIR")
+    specs = synthetic_keyframe_specs(world, ids, mode=settings.window_mode, size=settings.window)
+    log.info("PLOT label source: %d frames in %d windows, cache %s", len(ids),
+             len({tuple(sorted(s.identity().items())) for s in specs.values()}), settings.cache)
+    return PlotLabelSource(specs=specs, cache_dir=settings.cache, plot_config=settings.plot,
+                           perception=settings.perception, labels_dir=settings.labels_dir)

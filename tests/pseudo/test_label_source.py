@@ -1,0 +1,100 @@
+"""The PLOT label source behind PseudoLabelDataset, on a tiny synthetic world.
+
+- a cache miss labels the window once, every other keyframe of that window is a hit;
+- labels on the fly equal the labels `plot-train label` writes for the same windows;
+- a changed labeler config relabels, an unchanged one never does;
+- the source survives pickling (DataLoader workers) and labels the same in a worker process.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plot_train.data.kitti.labels import format_label_line, read_label_file
+from plot_train.data.synthetic.config import WorldConfig
+from plot_train.data.synthetic.writer import write_world
+from plot_train.pseudo.source import build_label_source
+from plot_train.pseudo.windows import read_split_ids, synthetic_keyframe_specs
+
+TINY = dict(width=416, height=128, frames=32, n_objects=6, keyframe_stride=3, threads=1)
+PERCEPTION = {"segmenter": "sim", "depth": "sim", "tracker": "sim",
+              "segmenter_options": {"preset": "clean"}, "depth_options": {"preset": "clean"},
+              "tracker_options": {"preset": "clean"}}
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("pseudo") / "world"
+    write_world(out, sequences=1, seed=3, config=WorldConfig(**TINY), log=None)
+    return out
+
+
+def _lines(objs) -> list[str]:
+    return [format_label_line(o) for o in objs]
+
+
+def test_specs_share_sequence_windows(world: Path):
+    ids = read_split_ids(world / "object" / "training", "trainval")
+    specs = synthetic_keyframe_specs(world, ids, mode="sequence", size=20)
+    windows = {(s.sequence, s.start, s.stop) for s in specs.values()}
+    # 32 frames = windows [0, 20) and [20, 32); keyframes of one window share it
+    assert windows <= {("0000", 0, 20), ("0000", 20, 32)} and len(windows) < len(ids)
+    assert all(s.start <= s.keyframe < s.stop for s in specs.values())
+    centred = synthetic_keyframe_specs(world, ids, mode="keyframe", size=5)
+    for fid, s in centred.items():
+        assert s.stop - s.start == 5 and s.start <= s.keyframe < s.stop
+
+
+def test_miss_then_hits_and_config_change_relabels(world: Path, tmp_path: Path):
+    pseudo = {"cache": str(tmp_path / "cache"), "perception": PERCEPTION}
+    src = build_label_source(None, world / "object" / "training", "trainval", pseudo)
+    ids = sorted(src.specs)
+    first = src(ids[0])
+    assert src.cache.stats.misses == 1
+    for fid in ids[1:]:
+        src(fid)
+    assert src.cache.stats.misses == 1 and src.cache.stats.hits == len(ids) - 1
+    # the clean world's keyframe labels find its ground-truth cars
+    gt = [o for o in read_label_file(world / "object" / "training" / "label_2" / f"{ids[0]}.txt") if o.type == "Car"]
+    if gt and first:
+        d = np.min(np.linalg.norm(np.array([o.location for o in first])[:, None, [0, 2]]
+                                  - np.array([o.location for o in gt])[None, :, [0, 2]], axis=-1), axis=0)
+        assert np.median(d) < 2.0
+    # same config, fresh process state: a hit
+    again = build_label_source(None, world / "object" / "training", "trainval", pseudo)
+    assert _lines(again(ids[0])) == _lines(first) and again.cache.stats.misses == 0
+    # a changed labeler config is a different key: it relabels
+    changed = build_label_source(None, world / "object" / "training", "trainval",
+                                 {**pseudo, "plot": {"hungarian_iou": 0.5}})
+    changed(ids[0])
+    assert changed.cache.stats.misses == 1
+
+
+def test_pickled_source_labels_the_same(world: Path, tmp_path: Path):
+    pseudo = {"cache": str(tmp_path / "cache"), "perception": PERCEPTION}
+    src = build_label_source(None, world / "object" / "training", "trainval", pseudo)
+    fid = sorted(src.specs)[0]
+    before = _lines(src(fid))
+    clone = pickle.loads(pickle.dumps(src))
+    assert clone._perception is None  # backends are rebuilt per process
+    assert _lines(clone(fid)) == before
+
+
+def test_prelabeled_equals_on_the_fly(world: Path, tmp_path: Path):
+    from plot_train.cli import main
+
+    out = tmp_path / "labels"
+    rc = main(["label", "--data", str(world), "--layout", "synthetic", "--backend", "sim", "--preset", "clean",
+               "--out", str(out)])
+    assert rc == 0
+    on_the_fly = build_label_source(None, world / "object" / "training", "trainval",
+                                    {"cache": str(tmp_path / "cache"), "perception": PERCEPTION})
+    prelabeled = build_label_source(None, world / "object" / "training", "trainval",
+                                    {"cache": str(tmp_path / "cache2"), "perception": PERCEPTION,
+                                     "labels_dir": str(out)})
+    for fid in sorted(on_the_fly.specs):
+        assert _lines(prelabeled(fid)) == _lines(on_the_fly(fid)), fid
