@@ -131,31 +131,30 @@ def main(argv: list[str] | None = None) -> int:
     write_folders(folder, frames, dets)
     fnames = [f"{i:06d}" for i in range(len(frames))]
 
-    rows = []
     cfg = KittiEvalConfig(classes=("Car", "Pedestrian"), iou_thresholds=(0.5, 0.3))
     cfg_r = KittiEvalConfig(classes=("Car", "Pedestrian"), iou_thresholds=(0.5, 0.3),
                             ranges=((0.0, 30.0), (30.0, 50.0), (50.0, float("inf"))))
-    t_load, t_eval, t_range = [], [], []
+    wall = {"load": [], "eval": [], "range": []}
+    cpu = {"load": [], "eval": [], "range": []}
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        gt = load_label_folder(folder / "gt", fnames, detections=False)
-        det = load_label_folder(folder / "pred", fnames, detections=True)
-        t1 = time.perf_counter()
-        res = evaluate_kitti(gt, det, cfg)
-        t2 = time.perf_counter()
-        evaluate_kitti(gt, det, cfg_r)
-        t3 = time.perf_counter()
-        t_load.append(t1 - t0)
-        t_eval.append(t2 - t1)
-        t_range.append(t3 - t2)
-    n_gt, n_det = len(gt), len(det)
-    rows.append(("read 2 label folders", statistics.median(t_load)))
-    rows.append(("AP: Car+Ped, IoU 0.5+0.3, bbox/bev/3d/aos, R40+R11", statistics.median(t_eval)))
-    rows.append(("same + range breakdown (3 bins)", statistics.median(t_range)))
-    print(f"{len(frames)} frames, {n_gt} GT objects, {n_det} detections, median of {args.repeats}\n")
-    print("| step | median s |\n|---|---|")
-    for name, t in rows:
-        print(f"| {name} | {t:.2f} |")
+        for key in ("load", "eval", "range"):
+            t0, c0 = time.perf_counter(), time.process_time()
+            if key == "load":
+                gt = load_label_folder(folder / "gt", fnames, detections=False)
+                det = load_label_folder(folder / "pred", fnames, detections=True)
+            elif key == "eval":
+                res = evaluate_kitti(gt, det, cfg)
+            else:
+                evaluate_kitti(gt, det, cfg_r)
+            wall[key].append(time.perf_counter() - t0)
+            cpu[key].append(time.process_time() - c0)
+    names_ = {"load": "read 2 label folders (plot_train.data.kitti.labels)",
+              "eval": "AP: Car+Ped, IoU 0.5+0.3, bbox/bev/3d/aos, R40+R11, Easy/Mod/Hard",
+              "range": "the same + range breakdown (3 bins)"}
+    print(f"{len(frames)} frames, {len(gt)} GT objects, {len(det)} detections, median of {args.repeats}\n")
+    print("| step | CPU s (median) | wall s (median) |\n|---|---|---|")
+    for key in ("load", "eval", "range"):
+        print(f"| {names_[key]} | {statistics.median(cpu[key]):.2f} | {statistics.median(wall[key]):.2f} |")
     j = res.to_json()
     print("\nCar 3d R40 @0.5:", j["Car"]["3d"]["R40"]["0.5"], " Car bev R40 @0.5:", j["Car"]["bev"]["R40"]["0.5"])
     return 0

@@ -10,7 +10,9 @@ visibility precision / recall over all (query, frame) pairs, frames/s of the who
 
 Real KITTI raw clip: forward-backward survival after 1 / 5 / 19 frames, seconds per frame, and
 EPE of static points against a LiDAR reference: Velodyne points (vehicle clusters removed) of
-frame t moved to frame s with the ICP trajectory (plot_train.data.loaders.lidar_odometry).
+frame t moved to frame s with the ICP trajectory (plot_train.data.loaders.lidar_odometry), split
+into points above the road and road points (within 30 cm of the RANSAC ground plane), because
+DIS flow on the textureless asphalt is far worse than on facades, poles and trees.
 
     .venv/bin/python tools/bench_flow.py --synth /tmp/w --real ../shared/data/kitti_raw_clip
     (write a world first: plot-train synth --out /tmp/w --sequences 2 --frames 40 --seed 3)
@@ -126,7 +128,11 @@ def bench_synthetic(root: str, presets: list[str], window: int, grid: int) -> li
 
 def bench_real(clip: str, preset: str, grid: int) -> dict:
     from plot_train.data.loaders.kitti_raw import load_kitti_raw
-    from plot_train.data.loaders.lidar_odometry import lidar_reference_trajectory, vehicle_clusters
+    from plot_train.data.loaders.lidar_odometry import (
+        ground_plane,
+        lidar_reference_trajectory,
+        vehicle_clusters,
+    )
     from plot_train.data.loaders.velodyne import read_velodyne_bin, transform_points
     from plot_train.perception.flow import FlowTracker
 
@@ -137,6 +143,7 @@ def bench_real(clip: str, preset: str, grid: int) -> dict:
     poses = ref["poses"]
     survive = {k: [] for k in STEPS}
     epe = {k: [] for k in STEPS}
+    epe_ground = {k: [] for k in STEPS}
     seconds, frames_done = 0.0, 0
     for start in range(0, len(seq) - 19, 20):
         frames = seq.frames(range(start, start + 20))
@@ -149,12 +156,16 @@ def bench_real(clip: str, preset: str, grid: int) -> dict:
         keep = np.ones(len(scan), bool)
         for idx in vehicle_clusters(scan):
             keep[idx] = False
+        plane = ground_plane(scan)
+        ground = (scan[:, :3] @ plane[:3] + plane[3]) < 0.3  # road: within 30 cm of the RANSAC plane
         X = transform_points(seq.velo_to_cam, scan[keep, :3].astype(np.float64))
-        X = X[X[:, 2] > 2.0]
+        ground = ground[keep]
+        front = X[:, 2] > 2.0
+        X, ground = X[front], ground[front]
         uv = X @ rec.K.T
         uv = uv[:, :2] / uv[:, 2:]
         inside = (uv[:, 0] >= 0) & (uv[:, 0] < W - 1) & (uv[:, 1] >= 0) & (uv[:, 1] < H - 1)
-        X, uv = X[inside], uv[inside]
+        X, uv, ground = X[inside], uv[inside], ground[inside]
         q = np.r_[grid_pts, uv]
         tracker = FlowTracker(preset=preset)
         t1 = time.perf_counter()
@@ -169,13 +180,17 @@ def bench_real(clip: str, preset: str, grid: int) -> dict:
             p = Xs @ rec.K.T
             p = p[:, :2] / p[:, 2:]
             ok = out.visibility[k, ng:] & (p[:, 0] >= 0) & (p[:, 0] < W) & (p[:, 1] >= 0) & (p[:, 1] < H)
-            epe[k].append(np.linalg.norm(out.tracks[k, ng:] - p, axis=1)[ok])
+            e = np.linalg.norm(out.tracks[k, ng:] - p, axis=1)
+            epe[k].append(e[ok & ~ground])
+            epe_ground[k].append(e[ok & ground])
     row = {"preset": preset, "s_per_frame": seconds / frames_done, "icp_s": icp_seconds,
            "icp_forward_m": float(poses[-1][2, 3])}
     for k in STEPS:
         row[f"survive{k}"] = float(np.concatenate(survive[k]).mean())
         e = np.concatenate(epe[k])
         row[f"lidar_epe{k}"] = float(np.median(e)) if e.size else float("nan")
+        e = np.concatenate(epe_ground[k])
+        row[f"ground_epe{k}"] = float(np.median(e)) if e.size else float("nan")
     return row
 
 
@@ -205,12 +220,14 @@ def main() -> int:
             f"{r['preset']}: " + " ".join(f"{r[f'n_bg{k}']}/{r[f'n_obj{k}']}" for k in STEPS) for r in rows))
     if args.real:
         print(f"\nFlow tracker on the real KITTI raw clip ({args.real}; 20-frame windows, one core)\n")
-        print("| preset | FB-visible @1 | @5 | @19 | static-point EPE vs LiDAR/ICP @1 | @5 | @19 | s/frame |")
-        print("|---|" + "---|" * 7)
+        print("| preset | FB-visible @1 | @5 | @19 | static above-ground EPE vs LiDAR/ICP @1 | @5 | @19 "
+              "| road EPE @1 | @5 | @19 | s/frame |")
+        print("|---|" + "---|" * 10)
         for p in args.presets:
             r = bench_real(args.real, p, args.grid)
             print(f"| {p} | {r['survive1']:.3f} | {r['survive5']:.3f} | {r['survive19']:.3f} | {r['lidar_epe1']:.2f} | "
-                  f"{r['lidar_epe5']:.2f} | {r['lidar_epe19']:.2f} | {r['s_per_frame']:.3f} |")
+                  f"{r['lidar_epe5']:.2f} | {r['lidar_epe19']:.2f} | {r['ground_epe1']:.2f} | {r['ground_epe5']:.2f} | "
+                  f"{r['ground_epe19']:.2f} | {r['s_per_frame']:.3f} |")
         print(f"\nLiDAR ICP reference: {r['icp_s']:.1f} s for the clip (clusters + ICP), "
               f"forward travel {r['icp_forward_m']:.2f} m")
     return 0

@@ -97,6 +97,7 @@ class CurveResult:
     aos: np.ndarray | None  # (41,) or None
     thresholds: np.ndarray  # the sampled score thresholds (<= 41)
     n_gt: int
+    recall: np.ndarray | None = None  # (k,) recall tp / (tp + fn) at each sampled threshold
 
     @property
     def ap_r40(self) -> float:
@@ -281,6 +282,7 @@ def _curve(graph, gt_flag, det_flag, det_score, gt_alpha, det_alpha, in_dc, with
     thresholds = get_thresholds(scores, n_gt)
     precision = np.zeros(N_SAMPLE_PTS)
     aos = np.zeros(N_SAMPLE_PTS) if with_aos else None
+    recall = np.zeros(0)
     if thresholds.size:
         stats = kitti_match.precision_pass(graph, thresholds, gt_flag, det_flag, det_score,
                                            gt_alpha, det_alpha, in_dc)
@@ -298,11 +300,11 @@ def _curve(graph, gt_flag, det_flag, det_score, gt_alpha, det_alpha, in_dc, with
             precision[:k] = tp / (tp + fp).astype(np.float64)
             if aos is not None:
                 aos[:k] = stats.similarity / (tp + fp).astype(np.float64)
-        del fn  # recall is not needed for AP; kept for symmetry with the devkit's statistics
+            recall = tp / (tp + fn).astype(np.float64)
         precision = _suffix_max(precision)
         if aos is not None:
             aos = _suffix_max(aos)
-    return CurveResult(precision, aos, thresholds, n_gt)
+    return CurveResult(precision, aos, thresholds, n_gt, recall)
 
 
 def _suffix_max(p: np.ndarray) -> np.ndarray:

@@ -181,7 +181,13 @@ def _calc_tp(c: _Curve, name: str) -> float:
 
 
 def class_accuracy(gt: LabelSet, pred: LabelSet, config: LabelAccuracyConfig) -> ClassAccuracy:
-    """AP2D / AOE / ASE of one class (gt and pred already restricted to it and to the split)."""
+    """AP2D / AOE / ASE of one class (gt and pred already restricted to it and to the split).
+
+    With no ground truth in the split the metrics are undefined: NaN (JSON null, "-" in tables).
+    """
+    if len(gt) == 0:
+        nan = float("nan")
+        return ClassAccuracy(nan, nan, nan, 0, len(pred), {str(k): nan for k in config.dist_ths})
     per = {}
     tp_curve = None
     for th in config.dist_ths:
@@ -268,10 +274,14 @@ def moving_from_tracks(positions_world: dict, threshold: float = 2.0) -> dict:
     return out
 
 
+def _num(v: float) -> float | None:
+    return None if not np.isfinite(v) else round(float(v), 4)
+
+
 def accuracy_to_json(table: dict) -> dict:
-    """Plain-JSON form of :func:`evaluate_label_accuracy`'s table."""
-    return {cls: {m: {b: {"AP2D": round(a.ap2d, 4), "AOE": round(a.aoe, 4), "ASE": round(a.ase, 4),
+    """Plain-JSON form of :func:`evaluate_label_accuracy`'s table (undefined values are null)."""
+    return {cls: {m: {b: {"AP2D": _num(a.ap2d), "AOE": _num(a.aoe), "ASE": _num(a.ase),
                           "n_gt": a.n_gt, "n_pred": a.n_pred,
-                          "AP_per_threshold": {k: round(v, 4) for k, v in a.ap_per_threshold.items()}}
+                          "AP_per_threshold": {k: _num(v) for k, v in a.ap_per_threshold.items()}}
                       for b, a in bins.items()} for m, bins in motions.items()}
             for cls, motions in table.items()}

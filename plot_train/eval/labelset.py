@@ -92,39 +92,11 @@ class LabelSet:
                         list(self.frame_names))
 
 
-def _parse_label_text(text: str, path: str) -> list[tuple]:
-    """Private fallback parser of one label file (15 or 16 columns per line)."""
-    out = []
-    for ln, line in enumerate(text.splitlines(), 1):
-        parts = line.split()
-        if not parts:
-            continue
-        if len(parts) not in (15, 16):
-            raise ValueError(f"{path}:{ln}: expected 15 or 16 columns, got {len(parts)}")
-        try:
-            vals = [float(v) for v in parts[1:]]
-        except ValueError as exc:
-            raise ValueError(f"{path}:{ln}: non-numeric field ({exc})") from None
-        out.append((parts[0], vals))
-    return out
-
-
 def read_label_folder_file(path: str | os.PathLike) -> list:
-    """Objects of one label file as KittiObjects (via the project's reader when present)."""
-    try:
-        from plot_train.data.kitti.labels import read_label_file
-    except ImportError:  # the KITTI I/O module is not there yet: private fallback
-        read_label_file = None
-    if read_label_file is not None:
-        return read_label_file(path)
-    from plot_train.data.kitti.objects import KittiObject
+    """Objects of one label file (:func:`plot_train.data.kitti.labels.read_label_file`)."""
+    from plot_train.data.kitti.labels import read_label_file
 
-    objs = []
-    for name, v in _parse_label_text(Path(path).read_text(), str(path)):
-        objs.append(KittiObject(type=name, truncated=v[0], occluded=int(v[1]), alpha=v[2], bbox=v[3:7],
-                                dims=v[7:10], location=v[10:13], ry=v[13],
-                                score=v[14] if len(v) == 15 else None))
-    return objs
+    return read_label_file(path)
 
 
 def list_frames(gt_dir: str | os.PathLike, split: str | os.PathLike | None = None) -> list[str]:

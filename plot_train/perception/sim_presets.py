@@ -99,8 +99,9 @@ class SimPreset:
 
 CLEAN = SimPreset("clean", DepthNoise(), DetectorNoise(), TrackerNoise())
 
-# Calibrated with tools/calibrate_sim.py (docs/bench/synthetic.md): depth RMSE ~3.7 m on pixels
-# with GT depth <= 80 m; detector recall ~66 / 60 / 48 % at 0-30 / 30-50 / 50+ m.
+# Calibrated with tools/calibrate_sim.py (docs/bench/synthetic.md): depth RMSE 3.60 / 3.88 m on pixels
+# with GT depth <= 80 m (tuning / held-out world; paper 3.72); detector recall 66 / 56 / 51 % and
+# 65 / 55 / 49 % at 0-30 / 30-50 / 50+ m (paper 66 / 60 / 48).
 DEFAULT = SimPreset(
     "default",
     DepthNoise(base_rel=0.071, scale_bias=0.03, edge_blur=1.5, focal_error=0.03),

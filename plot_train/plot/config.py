@@ -45,13 +45,13 @@ class PlotConfig:
 
     # --- object motion (Eq. 5-7) ---
     object_ransac_threshold: float = 0.25  # m
-    object_ransac_iterations: int = 100
+    object_ransac_iterations: int = 60
     object_yaw_only: bool = True  # object registrations keep yaw + translation only (ground motion)
     ego_relative_gate: float = 0.05  # static check: points fit the ego-motion within 5 % of their depth
     object_min_common: int = 6  # tracked object points shared by two frames to register them
     moving_displacement: float = 2.0  # m; appendix: moving when displacement exceeds this
     yaw_smoothing_frames: int = 3  # half-width of the local fit of the world trajectory direction
-    static_yaw: str = "lshape"  # "lshape": BEV rectangle fit (closeness criterion); "pca": the paper's PCA
+    static_yaw: str = "pca"  # "pca" (paper), "lshape" (BEV rectangle fit), "auto": lshape on crisp clouds else pca
     resolve_static_flip: bool = True  # static yaw's 180 deg ambiguity: align with traffic / ego travel
 
     # --- Global Object Memory (Sec. 3.3) ---
@@ -71,7 +71,8 @@ class PlotConfig:
     # --- shape fusion (Sec. 3.4, Eq. 8) ---
     fusion: bool = True
     static_ego_registration: bool = True  # frames where the object's points fit the ego-motion use it
-    fusion_ref_candidates: int = 3  # frames tried as the object's reference (min total registration error)
+    fusion_ref_candidates: int = 3  # frames spread over the track tried as its reference (plus the frame
+    # with the most points); the one with the least total registration error wins (Eq. 8)
     fusion_points_per_frame: int = 400  # cap of lifted mask points per frame
     fusion_mask_erode: int = 1  # px, so depth edges do not bleed into the cloud
     depth_gate: float = 4.0  # m (+10 % of the depth): mask pixels this far from the mask's median depth
@@ -121,8 +122,8 @@ class PlotConfig:
                      "moving_displacement", "dbscan_eps", "radius_radius"):
             if float(getattr(self, name)) <= 0:
                 bad(name, "must be > 0")
-        if self.static_yaw not in ("pca", "lshape"):
-            bad("static_yaw", "must be 'pca' or 'lshape'")
+        if self.static_yaw not in ("pca", "lshape", "auto"):
+            bad("static_yaw", "must be 'pca', 'lshape' or 'auto'")
         if self.outlier_filter not in OUTLIER_FILTERS:
             bad("outlier_filter", f"must be one of {OUTLIER_FILTERS}")
         if not 0 <= self.extent_low < self.extent_high <= 100:

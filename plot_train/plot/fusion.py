@@ -25,6 +25,9 @@ from plot_train.plot import _geom as G
 from plot_train.plot.motion import ObjectPoints, register_object
 
 
+REF_PROBE_FRAMES = 8  # frames on which the reference candidates are compared
+
+
 @dataclass
 class _Fixed:
     """A registration given as a 4x4 (the ego-motion transform), with the same read-only interface."""
@@ -147,13 +150,9 @@ def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: lis
     richest = max(obs_frames, key=lambda t: len(frame_points.get(t, ())))
     if richest not in cand:
         cand.append(richest)
-    best = None
-    for r in cand:
-        if len(frame_points.get(r, ())) == 0:
-            continue
-        regs = {}
-        cost = 0.0
-        for t in frames_span:
+    def registrations(r: int, frames: list[int]):
+        regs, cost = {}, 0.0
+        for t in frames:
             if cam_to_ref is not None and cfg.static_ego_registration and t != r:
                 ego = ego_consistent(op, t, r, cam_to_ref, cfg.object_ransac_threshold, cfg.object_min_common,
                                      cfg.ego_relative_gate)
@@ -169,9 +168,22 @@ def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: lis
                 cost += float(reg.rmse)
             else:
                 cost += 2 * cfg.object_ransac_threshold
-        cost /= max(1, len(frames_span))
+        return regs, cost / max(1, len(frames))
+
+    # the reference is chosen on at most REF_PROBE_FRAMES frames spread over the span (cheap), then
+    # registered to every frame
+    probe = sorted({frames_span[int(round(i))] for i in np.linspace(0, len(frames_span) - 1,
+                                                                      min(REF_PROBE_FRAMES, len(frames_span)))})
+    best = None
+    for r in cand:
+        if len(frame_points.get(r, ())) == 0:
+            continue
+        regs, cost = registrations(r, probe)
         if best is None or cost < best[0] - 1e-9:
             best = (cost, r, regs)
+    if best is not None:
+        regs, _ = registrations(best[1], frames_span)
+        best = (best[0], best[1], regs)
     if best is None:
         return FusedObject(obs_frames[0], np.zeros((0, 3)), {}, frame_points, {}, ["no_points"])
     _, r, regs = best

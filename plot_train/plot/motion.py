@@ -186,7 +186,7 @@ def ego_heading(cam_to_ref: np.ndarray) -> float:
 
 
 def lshape_yaw(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed: int = 0,
-               d0: float = 0.05) -> float:
+               d0: float = 0.05, return_fit: bool = False):
     """Yaw (KITTI ry, folded to [-pi/2, pi/2)) of the BEV rectangle that best hugs the points.
 
     L-shape fitting with the closeness criterion (Zhang et al., "Efficient L-Shape Fitting for
@@ -195,11 +195,13 @@ def lshape_yaw(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed
     1 / max(d, ``d0``); the best-scoring axes win, the longer side being the length axis. Unlike
     PCA it is not pulled off axis by an L-shaped cloud (a back face plus part of one side, the
     usual view of a parked car); unlike the least-area rectangle it is not flat for such clouds.
+    With ``return_fit`` also the share of points lying on the rectangle's sides (within 2 ``d0``
+    or 3 % of its size): near 1 for a clean L, low for a cloud smeared by depth noise.
     """
     xz = np.asarray(points, float)[:, [0, 2]]
     xz = xz[np.isfinite(xz).all(1)]
     if len(xz) < 3:
-        return 0.0
+        return (0.0, 0.0) if return_fit else 0.0
     if len(xz) > max_points:
         xz = xz[np.random.default_rng(seed).choice(len(xz), max_points, replace=False)]
     th = np.arange(steps) * (np.pi / 2) / steps
@@ -214,7 +216,11 @@ def lshape_yaw(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed
     k = int(np.argmax(score))
     span_a, span_b = float(amax[k, 0] - amin[k, 0]), float(bmax[k, 0] - bmin[k, 0])
     dx, dz = (c[k], s[k]) if span_a >= span_b else (-s[k], c[k])
-    return _fold(G.direction_to_ry(dx, dz))
+    ry = _fold(G.direction_to_ry(dx, dz))
+    if return_fit:
+        near = float((np.minimum(da[k], db[k]) < max(2 * d0, 0.03 * max(span_a, span_b))).mean())
+        return ry, near
+    return ry
 
 
 def _fold(ry: float) -> float:

@@ -298,10 +298,20 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
 
 
 def static_yaw(points: np.ndarray, method: str) -> float:
-    """Yaw axis (folded, the heading is resolved later) of a static object's cloud: PCA or L-shape fit."""
+    """Yaw axis (folded, the heading is resolved later) of a static object's cloud: PCA, L-shape or auto."""
     if len(points) < 3:
         return 0.0
-    return G.pca_yaw(points) if method == "pca" else lshape_yaw(points)
+    if method == "pca":
+        return G.pca_yaw(points)
+    ry, on_sides = lshape_yaw(points, return_fit=True)
+    if method == "lshape" or on_sides >= AUTO_LSHAPE_MIN_ON_SIDES:
+        return ry
+    return G.pca_yaw(points)  # "auto": a smeared cloud has no clean sides; PCA's axis is steadier there
+
+
+# "auto" static yaw: L-shape fit when at least this share of the points lies on the rectangle's
+# sides (a crisp cloud, e.g. clean depth), else PCA (measured on the sim presets, docs/bench/plot.md)
+AUTO_LSHAPE_MIN_ON_SIDES = 0.5
 
 
 # ---------------------------------------------------------------------------------- baseline

@@ -110,6 +110,9 @@ class TrainConfig:
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 444
+    # PLOT labels for ``--pseudo plot`` (cache, windows, labeler and perception settings), validated
+    # by :class:`plot_train.pseudo.source.PseudoSettings`; empty = its defaults.
+    pseudo: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return _plain(dataclasses.asdict(self))
@@ -151,6 +154,10 @@ def config_from_dict(values: dict[str, Any], where: str = "config") -> TrainConf
 
     cfg = _build(TrainConfig, dict(values or {}), where)
     model_from_dict(cfg.model, where=f"{where}: model")  # validate now, fail early
+    if cfg.pseudo:
+        from plot_train.pseudo.source import PseudoSettings
+
+        PseudoSettings.from_dict(cfg.pseudo, where=f"{where}: pseudo")
     return cfg
 
 

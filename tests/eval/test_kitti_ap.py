@@ -342,3 +342,60 @@ def test_empty_inputs():
     det = LabelSet.from_objects([[], []])
     j = evaluate_kitti(gt, det, KittiEvalConfig(classes=("Car",), iou_thresholds=(0.7,))).to_json()
     assert j["Car"]["3d"]["R40"]["0.7"] == [0.0, 0.0, 0.0]
+
+
+# APs printed by the official KITTI devkit (evaluate_object.cpp, built outside the repository with
+# MIN_OVERLAP = 0.5 everywhere and N_TESTIMAGES = 60, precision printed with %.12f) on the files that
+# this test writes: random_scene(11, n_frames=60) through write_label_file. See docs/bench/eval.md.
+DEVKIT_SAVED = {
+    "Car|3d|R11": [3.609626, 9.350649, 14.551584],
+    "Car|3d|R40": [3.027449, 7.980368, 14.250568],
+    "Car|aos|R11": [3.934482, 10.329773, 21.460773],
+    "Car|aos|R40": [3.305954, 9.415946, 20.921272],
+    "Car|bbox|R11": [3.99449, 10.472258, 21.866391],
+    "Car|bbox|R40": [3.362795, 9.562962, 21.338609],
+    "Car|bev|R11": [3.609626, 9.350649, 14.551584],
+    "Car|bev|R40": [3.027449, 7.980368, 14.250568],
+    "Cyclist|3d|R11": [0.0, 0.0, 0.0],
+    "Cyclist|aos|R11": [4.229735, 4.229735, 4.229735],
+    "Cyclist|bbox|R11": [4.545455, 4.545455, 4.545455],
+    "Cyclist|bbox|R40": [0.0, 0.0, 0.0],
+    "Pedestrian|3d|R11": [2.020202, 1.398601, 1.948052],
+    "Pedestrian|3d|R40": [0.555556, 0.581984, 1.327839],
+    "Pedestrian|aos|R11": [2.243302, 3.224252, 7.469004],
+    "Pedestrian|aos|R40": [0.954865, 2.643369, 5.874098],
+    "Pedestrian|bbox|R11": [2.272727, 3.305785, 7.620321],
+    "Pedestrian|bbox|R40": [0.965909, 2.70751, 6.002401],
+    "Pedestrian|bev|R11": [2.020202, 1.398601, 2.997003],
+    "Pedestrian|bev|R40": [0.555556, 0.874811, 1.648352],
+}
+
+
+def test_matches_saved_official_devkit_values(tmp_path):
+    from plot_train.data.kitti.labels import write_label_file
+    from plot_train.eval.labelset import load_label_folder
+
+    gts, dets = random_scene(11, n_frames=60)
+    names = [f"{i:06d}" for i in range(60)]
+    for name, g, d in zip(names, gts, dets):
+        write_label_file(tmp_path / "gt" / f"{name}.txt", g)
+        write_label_file(tmp_path / "pred" / f"{name}.txt", d)
+    gt = load_label_folder(tmp_path / "gt", names, detections=False)
+    det = load_label_folder(tmp_path / "pred", names, detections=True)
+    j = evaluate_kitti(gt, det, KittiEvalConfig(classes=("Car", "Pedestrian", "Cyclist"),
+                                                iou_thresholds=(0.5,))).to_json()
+    for key, want in DEVKIT_SAVED.items():
+        cls, metric, recall = key.split("|")
+        assert j[cls][metric][recall]["0.5"] == pytest.approx(want, abs=1e-4), key
+
+
+def test_recall_curve_of_the_occluded_scene():
+    gt, det = perfect_scene(41)
+    gt.append([car(occ=2)])
+    det.append([])
+    res = evaluate_kitti(LabelSet.from_objects(gt), LabelSet.from_objects(det),
+                         KittiEvalConfig(classes=("Car",), iou_thresholds=(0.5,)))
+    hard = res.curves[("Car", "3d", "0.5", "hard", None)]
+    # 40 thresholds (score 30 skipped, see above): recall k/42 at each, ending at 41/42.
+    assert hard.recall.size == 40 and hard.recall[-1] == pytest.approx(41 / 42) and hard.n_gt == 42
+    assert res.curves[("Car", "3d", "0.5", "easy", None)].recall[-1] == 1.0

@@ -8,8 +8,12 @@ import numpy as np
 import pytest
 
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.eval.label_accuracy import (LabelAccuracyConfig, evaluate_label_accuracy, moving_from_tracks,
-                                            yaw_diff)
+from plot_train.eval.label_accuracy import (
+    LabelAccuracyConfig,
+    evaluate_label_accuracy,
+    moving_from_tracks,
+    yaw_diff,
+)
 from plot_train.eval.labelset import LabelSet
 
 
@@ -32,6 +36,9 @@ def test_perfect_labels():
     assert t["all"]["all"].ap2d == pytest.approx(100.0)
     assert t["all"]["all"].aoe == pytest.approx(0.0) and t["all"]["all"].ase == pytest.approx(0.0, abs=1e-12)
     assert t["all"]["near"].n_gt == 1 and t["all"]["mid"].n_gt == 1 and t["all"]["far"].n_gt == 1
+    # A bin without ground truth has no defined accuracy.
+    empty = table([[obj(0, 10)]], [[obj(0, 10, score=0.9)]])["all"]["far"]
+    assert math.isnan(empty.ap2d) and math.isnan(empty.aoe) and empty.n_gt == 0
 
 
 def test_half_recall():

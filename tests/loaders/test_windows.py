@@ -41,3 +41,23 @@ def test_keyframe_span_contains_keyframe(n, size, data):
     c = data.draw(st.integers(0, n - 1))
     a, b = keyframe_span(n, c, size)
     assert 0 <= a <= c < b <= n and b - a == min(size, n)
+
+
+def test_open_sequences_and_window_errors(tmp_path):
+    import numpy as np
+    import pytest
+
+    from plot_train.data.loaders import FrameRecord, FrameSequence, open_sequences
+
+    with pytest.raises(ValueError, match="unknown layout 'kitti-raww'"):
+        open_sequences("kitti-raww", tmp_path)
+    with pytest.raises(ValueError, match="keyframe windows"):
+        open_sequences("kitti-object", tmp_path)
+    seq = FrameSequence("s", [FrameRecord(key=("s", i), image_path=None, K=np.eye(3)) for i in range(3)],
+                        load_image=lambda r: np.full((2, 2, 3), r.key[1], np.uint8))
+    w = seq.window(1, 3, keyframe=2)
+    assert w.frame_ids == [1, 2] and w.keyframe == 1 and int(w.frames[1].image[0, 0, 0]) == 2
+    with pytest.raises(IndexError, match="outside sequence"):
+        seq.window(2, 5)
+    with pytest.raises(KeyError, match="no frame 7"):
+        seq.position_of(7)

@@ -91,6 +91,7 @@ def test_static_points_reproject_between_frames_within_a_pixel(small_world):
         vb = gt.K[1, 1] * Qb[:, 1] / Qb[:, 2] + gt.K[1, 2]
         err = np.hypot(ub - u[inside][ok], vb - v[inside][ok])
         assert np.median(err) < 0.3 and np.percentile(err, 95) < 1.0, (np.median(err), np.percentile(err, 95))
+        print(f"{seq}: reprojection error median {np.median(err):.4f} px, p95 {np.percentile(err, 95):.4f} px, n={len(err)}")
 
 
 def test_occlusion_levels_follow_the_visible_fraction(small_world):

@@ -223,7 +223,17 @@ def trajectory_errors(poses_est: np.ndarray, poses_ref: np.ndarray) -> dict:
     if est.shape != ref.shape or est.ndim != 3:
         raise ValueError(f"trajectories must both be (T, 4, 4), got {est.shape} and {ref.shape}")
     reg = umeyama(est[:, :3, 3], ref[:, :3, 3])
-    aligned = est[:, :3, 3] @ reg.R.T + reg.t if reg.ok else est[:, :3, 3]
+    if reg.ok:
+        aligned = est[:, :3, 3] @ reg.R.T + reg.t
+    else:
+        # Umeyama declines (near-)collinear positions, yet a straight drive is the common case: the
+        # plain SVD solution (Kabsch) still aligns the line; the roll about it does not matter here.
+        a, b = est[:, :3, 3], ref[:, :3, 3]
+        ca, cb = a.mean(0), b.mean(0)
+        U, _, Vt = np.linalg.svd((b - cb).T @ (a - ca))
+        D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+        R = U @ D @ Vt
+        aligned = (a - ca) @ R.T + cb
     ate = float(np.sqrt(np.mean(np.sum((aligned - ref[:, :3, 3]) ** 2, axis=1))))
     rte, rre = [], []
     for t in range(len(est) - 1):

@@ -13,7 +13,7 @@ import argparse
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", required=True, help="output folder (created; existing files are overwritten)")
+    parser.add_argument("--out", required=True, help="output folder: new, empty, or an earlier synthetic world (replaced)")
     parser.add_argument("--sequences", type=int, default=4, help="number of sequences (default 4)")
     parser.add_argument("--frames", type=int, default=None,
                         help="frames per sequence at 10 Hz (default 60; with --replay-kitti-tracking: all)")
@@ -44,6 +44,10 @@ def run(args: argparse.Namespace) -> int:
     frames = args.frames if args.frames is not None else 60
     cfg = WorldConfig(width=args.resolution[0], height=args.resolution[1], frames=frames,
                       n_objects=args.objects, keyframe_stride=args.keyframe_stride, threads=args.threads)
-    write_world(args.out, sequences=args.sequences, seed=args.seed, config=cfg, replay=replay,
-                replay_frames=args.frames)
+    try:
+        write_world(args.out, sequences=args.sequences, seed=args.seed, config=cfg, replay=replay,
+                    replay_frames=args.frames)
+    except (FileExistsError, FileNotFoundError) as exc:
+        print(f"plot-train synth: {exc}")
+        return 2
     return 0

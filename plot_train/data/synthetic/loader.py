@@ -89,15 +89,32 @@ def read_rgb(path: str | Path) -> np.ndarray:
     return np.ascontiguousarray(img[:, :, ::-1])
 
 
+def _mtime(path: str) -> int:
+    import os
+
+    try:
+        return os.stat(path).st_mtime_ns
+    except FileNotFoundError:
+        raise FileNotFoundError(f"missing synthetic world file {path}") from None
+
+
 @lru_cache(maxsize=64)
-def _read_depth(path: str) -> np.ndarray:
+def _read_depth_cached(path: str, mtime: int) -> np.ndarray:
     d = np.load(path).astype(np.float32)
     d.setflags(write=False)
     return d
 
 
-@lru_cache(maxsize=64)
+def _read_depth(path: str) -> np.ndarray:
+    return _read_depth_cached(path, _mtime(path))
+
+
 def _read_instance(path: str) -> np.ndarray:
+    return _read_instance_cached(path, _mtime(path))
+
+
+@lru_cache(maxsize=64)
+def _read_instance_cached(path: str, mtime: int) -> np.ndarray:
     import cv2
 
     m = cv2.imread(path, cv2.IMREAD_UNCHANGED)
@@ -117,7 +134,7 @@ def list_sequences(root: str | Path) -> list[str]:
 
 
 @lru_cache(maxsize=32)
-def _load_truth(root: str, name: str) -> SequenceTruth:
+def _load_truth(root: str, name: str, mtime: int) -> SequenceTruth:
     from plot_train.data.kitti.poses import read_poses
     from plot_train.data.kitti.tracking import read_tracking_labels
 
@@ -145,8 +162,12 @@ def _load_truth(root: str, name: str) -> SequenceTruth:
 
 
 def load_truth(root: str | Path, sequence: str) -> SequenceTruth:
-    """The ground truth of ``sequence`` (cached per process; arrays must not be modified)."""
-    return _load_truth(str(Path(root).resolve()), str(sequence))
+    """The ground truth of ``sequence`` (cached per process and file version; do not modify arrays)."""
+    root = str(Path(root).resolve())
+    gt = Path(root) / "sequences" / str(sequence) / "gt.npz"
+    if not gt.is_file():
+        raise FileNotFoundError(f"{root}: no sequence {sequence!r} with ground truth (have {list_sequences(root)})")
+    return _load_truth(root, str(sequence), _mtime(str(gt)))
 
 
 def load_synthetic_sequence(root: str | Path, sequence: str, frames: slice | list[int] | None = None

@@ -61,6 +61,7 @@ class Renderer:
         self._sky = np.concatenate([0.55 + 0.25 * rows, 0.7 + 0.15 * rows, 0.95 + 0.0 * rows], 2) * np.ones(
             (1, self.width, 1), np.float32)
         self._fog_colour = np.array([0.7, 0.75, 0.8], np.float32)
+        self._sky_planes = [np.ascontiguousarray(self._sky[..., c].reshape(-1)) for c in range(3)]
         self._rays: np.ndarray | None = None  # reused ray buffer (H * W, 6)
         self.atlas = make_atlas(world.scenery_seed)
         static = build_scenery(world)
@@ -153,8 +154,8 @@ class Renderer:
         towards = np.einsum("ij,ij->i", nrm, origin - tri[:, 0]) >= 0
         ndl = np.where(towards, 1.0, -1.0) * (nrm @ SUN.astype(np.float32))
         shade = (AMBIENT + (1 - AMBIENT) * np.clip(ndl, 0.0, 1.0)).astype(np.float32)
-        tab = tab.copy()
-        tab[:, 6:9] *= shade[:, None]
+        tab = np.ascontiguousarray(tab.T)  # (10, F): gathered rows come out contiguous
+        tab[6:9] *= shade[None]
 
         scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
         scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(faces))
@@ -172,20 +173,21 @@ class Renderer:
         instance[okidx] = inst_face[prim]
 
         # texture coordinates by barycentric interpolation (Embree: p = (1-u-v) p0 + u p1 + v p2)
-        g = np.take(tab, prim, axis=0)  # (n, 10)
-        bary = hit["primitive_uvs"].numpy()[okidx]
-        b1, b2 = bary[:, 0:1], bary[:, 1:2]
-        uv = g[:, 0:2] + g[:, 2:4] * b1 + g[:, 4:6] * b2
-        lum = sample_bilinear(self.atlas, g[:, 9].astype(np.int32), uv[:, 0], uv[:, 1])
-        col = g[:, 6:9] * lum[:, None]
+        g = np.take(tab, prim, axis=1)  # (10, n)
+        bary = np.ascontiguousarray(hit["primitive_uvs"].numpy()[okidx].T)
+        b1, b2 = bary[0], bary[1]
+        u = g[0] + g[2] * b1 + g[4] * b2
+        v = g[1] + g[3] * b1 + g[5] * b2
+        lum = sample_bilinear(self.atlas, g[9].astype(np.int32), u, v)
         # gentle aerial perspective so that far facades do not look like near ones
-        fog = np.minimum(depth[okidx] * np.float32(1 / 400.0), np.float32(0.5))[:, None]
-        col += fog * (self._fog_colour - col)
-
-        rgb = self._sky.reshape(H * W, 3).copy()
-        rgb[okidx] = col
-        rgb8 = np.clip(rgb * 255.0 + 0.5, 0, 255).astype(np.uint8).reshape(H, W, 3)
-        return RenderResult(rgb8, depth.reshape(H, W), instance.reshape(H, W))
+        fog = np.minimum(depth[okidx] * np.float32(1 / 400.0), np.float32(0.5))
+        keep = 1.0 - fog
+        rgb8 = np.empty((H * W, 3), np.uint8)
+        for ch in range(3):
+            plane = self._sky_planes[ch].copy()
+            plane[okidx] = g[6 + ch] * lum * keep + fog * self._fog_colour[ch]
+            rgb8[:, ch] = np.clip(plane * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
+        return RenderResult(rgb8.reshape(H, W, 3), depth.reshape(H, W), instance.reshape(H, W))
 
     def amodal_pixels(self, i: int, t: int, box: tuple[int, int, int, int], max_rays: int = 4096) -> float:
         """Pixels agent ``i`` would cover at frame ``t`` with nothing in front (inside the image).

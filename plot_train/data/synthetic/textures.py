@@ -107,3 +107,4 @@ def sample_bilinear(atlas: np.ndarray, tex: np.ndarray, u: np.ndarray, v: np.nda
     b += (np.take(flat, r1 + u1) - b) * fu
     a += (b - a) * fv
     return a
+

@@ -203,6 +203,12 @@ def _ego_speed_profile(rng: np.random.Generator, cfg: WorldConfig) -> np.ndarray
     return speeds
 
 
+def _grad(a: np.ndarray) -> np.ndarray:
+    """np.gradient that also takes one-element arrays (gradient 0)."""
+    a = np.asarray(a, dtype=np.float64)
+    return np.gradient(a) if len(a) > 1 else np.zeros_like(a)
+
+
 def _smoothstep(t: np.ndarray) -> np.ndarray:
     t = np.clip(t, 0.0, 1.0)
     return t * t * (3 - 2 * t)
@@ -246,8 +252,8 @@ def generate_world(seed: int, config: WorldConfig | None = None) -> World:
         o_ego = lane_centres_same[0] + ramp * (lane_centres_same[1] - lane_centres_same[0])
     ex, ez, eh = road_to_world(road, s_ego, o_ego)
     # heading of the path itself (road heading + lane-change angle)
-    ds_dt = np.maximum(np.gradient(s_ego), 1e-3)
-    lat = np.arctan2(np.gradient(o_ego), ds_dt)
+    ds_dt = np.maximum(_grad(s_ego), 1e-3)
+    lat = np.arctan2(_grad(o_ego), ds_dt)
     # KITTI yaw of the ego car. With d = (cos ry, -sin ry) and right = (-sin ry, -cos ry),
     # d + eps * right is the direction of yaw ry + eps: drifting right adds to the yaw.
     ego_yaw_obj = eh + lat
@@ -347,7 +353,7 @@ def _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw) -> list[Agent]:
                 other = side * LANE_WIDTH * ((1 - lane) + 0.5)
                 oo = o_lane + _smoothstep((np.arange(T) - t0) / (2.5 * cfg.fps)) * (other - o_lane)
             x, z, h = road_to_world(road, ss, oo)
-            lat = np.arctan2(np.gradient(oo), np.maximum(np.abs(np.gradient(ss)), 1e-3))
+            lat = np.arctan2(_grad(oo), np.maximum(np.abs(_grad(ss)), 1e-3))
             ry = wrap_angle(h + lat if direction > 0 else h + np.pi - lat)
         elif kind in ("walking", "standing"):
             cls = "Pedestrian"

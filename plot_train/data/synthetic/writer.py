@@ -179,13 +179,14 @@ def write_object_layout(out: Path, seq_names: list[str], cfg: WorldConfig, seed:
     """
     from plot_train.data.kitti.calib import write_calib_file
     from plot_train.data.kitti.labels import write_label_file
+    from plot_train.data.kitti.poses import read_poses
     from plot_train.data.kitti.tracking import read_tracking_labels
 
     out = Path(out)
     obj = out / "object"
     entries = []  # (sequence, frame)
     for name in seq_names:
-        n = len(list((out / "sequences" / name / "image_02").glob("*.png")))
+        n = len(read_poses(out / "sequences" / name / "poses.txt"))  # one pose per written frame
         for t in keyframes(n, cfg.keyframe_stride, cfg.keyframe_margin):
             entries.append((name, t))
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x0B7]))
@@ -215,6 +216,30 @@ def write_object_layout(out: Path, seq_names: list[str], cfg: WorldConfig, seed:
     return {"keyframes": len(entries), "train": len(train), "val": len(val), "val_sequences": sorted(val_seqs)}
 
 
+LAYOUT_TAG = "plot-train synthetic v1"
+
+
+def _prepare_out(out: Path) -> None:
+    """Make ``out`` ready: new or empty, or a previous synthetic world whose sequences/ and object/
+    are removed first (so no stale frame of a longer earlier run survives). Anything else is refused."""
+    import json
+    import shutil
+
+    if not out.exists() or not any(out.iterdir()):
+        return
+    marker = out / "world.json"
+    try:
+        tag = json.loads(marker.read_text()).get("layout")
+    except (OSError, ValueError, AttributeError):
+        tag = None
+    if tag != LAYOUT_TAG:
+        raise FileExistsError(f"{out} is not empty and holds no synthetic world ({marker} missing or foreign); "
+                              "choose an empty or new folder")
+    for sub in ("sequences", "object"):
+        if (out / sub).exists():
+            shutil.rmtree(out / sub)
+
+
 def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConfig, log=print,
                 replay: tuple[str | Path, list[str]] | None = None, replay_frames: int | None = None) -> dict:
     """Generate, render and write ``sequences`` sequences and the object layout under ``out``.
@@ -226,6 +251,7 @@ def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConf
     import time
 
     out = Path(out)
+    _prepare_out(out)
     if replay is None:
         names = [sequence_name(i) for i in range(sequences)]
         seeds = [sequence_seed(seed, i) for i in range(sequences)]
@@ -236,7 +262,7 @@ def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConf
         "seed": int(seed), "config": config.to_dict(),
         "sequences": {n: s for n, s in zip(names, seeds)},
         "replay": None if replay is None else {"tracking_dir": str(replay[0]), "sequences": names},
-        "layout": "plot-train synthetic v1",
+        "layout": LAYOUT_TAG,
     })
     summaries = []
     t0 = time.perf_counter()

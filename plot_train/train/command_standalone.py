@@ -1,0 +1,31 @@
+"""``plot-train standalone``: raw PLOT labels of the validation frames used as a detector vs the
+detector trained on PLOT labels, on the same frames (the paper's Tab. 5, top rows, and its BEV
+figure of ground truth, raw labels and predictions)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", required=True, help="training YAML with a pseudo: section (configs/demo.yaml, ...)")
+    parser.add_argument("--data", default=None, help="KITTI object folder of a synthetic world (WORLD/object/training)")
+    parser.add_argument("--out", default="runs/standalone", help="output folder: report.md, tables, figures")
+    parser.add_argument("--ckpt", default=None, help="a trained checkpoint; without it the detector is trained first")
+    parser.add_argument("--max-epochs", type=int, default=None)
+    parser.add_argument("--classes", nargs="+", default=None, help="classes in the table (default: the config's)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from plot_train.train.config import load_config, replace
+    from plot_train.train.experiment import run_standalone
+
+    cfg = load_config(args.config)
+    cfg = replace(cfg, "data", root=args.data)
+    cfg = replace(cfg, "trainer", max_epochs=args.max_epochs)
+    result = run_standalone(cfg, Path(args.out), ckpt=args.ckpt, classes=tuple(args.classes) if args.classes else None)
+    print(result["table"])
+    print(f"\nreport: {Path(args.out) / 'report.md'}")
+    return 0

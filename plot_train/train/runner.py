@@ -1,0 +1,77 @@
+"""Train and predict as functions (the commands, self-training rounds and the demo call these)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.train.config import TrainConfig, replace
+
+
+def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_from: str | Path | None = None,
+        resume: str | Path | None = None, progress: bool = True):
+    """Train the detector; returns ``(module, best_or_last_checkpoint_path)``.
+
+    ``train_label_source``: frame id -> objects for training (None = the data set's label_2);
+    validation always uses the real label_2. ``init_from``: a checkpoint whose weights start this
+    run (self-training rounds) with a fresh optimizer; ``resume``: continue that run exactly.
+    """
+    import lightning as L
+    import torch
+
+    from plot_train.train.command_train import build_module, build_trainer
+    from plot_train.train.datamodule import KittiDataModule
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    dm = KittiDataModule(cfg=cfg, train_label_source=train_label_source)
+    module = build_module(cfg)
+    if init_from is not None:
+        state = torch.load(str(init_from), map_location="cpu", weights_only=False)["state_dict"]
+        module.load_state_dict(state)
+    trainer = build_trainer(cfg, out)
+    if progress:
+        from lightning.pytorch.callbacks import TQDMProgressBar
+
+        trainer.callbacks.append(TQDMProgressBar(refresh_rate=1))
+    trainer.fit(module, datamodule=dm, ckpt_path=None if resume is None else str(resume))
+    ckpt = trainer.checkpoint_callback
+    best = getattr(ckpt, "best_model_path", "") or getattr(ckpt, "last_model_path", "")
+    return module, Path(best) if best else None
+
+
+def predict(module, cfg: TrainConfig, split: str | list[str], root: str | Path | None = None,
+            batch_size: int | None = None) -> dict[str, list[KittiObject]]:
+    """KITTI objects per frame id of ``split`` (a split name or a list of ids) from ``module``."""
+    import lightning as L
+
+    from plot_train.train.datamodule import KittiDataModule
+
+    cfg = replace(cfg, "data", root=str(root) if root is not None else None, batch_size=batch_size, num_workers=0)
+    if isinstance(split, list):
+        cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, val_split="all"))
+    else:
+        cfg = replace(cfg, "data", val_split=split)
+    dm = KittiDataModule(cfg=cfg)
+    dm.setup("predict")
+    if isinstance(split, list):
+        dm.val_dataset.ids = list(split)
+    trainer = L.Trainer(accelerator="cpu" if not _cuda() else "auto", devices=1, logger=False,
+                        enable_progress_bar=False, enable_checkpointing=False)
+    module.predictions = {}
+    trainer.predict(module, datamodule=dm, return_predictions=False)
+    return {fid: module.predictions.get(fid, []) for fid in dm.val_dataset.ids}
+
+
+def _cuda() -> bool:
+    import torch
+
+    return torch.cuda.is_available()
+
+
+def load_module(ckpt: str | Path):
+    from plot_train.train.lightning_module import MonoDETRModule
+
+    return MonoDETRModule.load_from_checkpoint(str(ckpt), map_location="cpu")

@@ -1,0 +1,134 @@
+"""Raw PLOT labels used as a detector vs the detector trained on them, on the same frames.
+
+The paper's Tab. 5 (top rows: Train x / Train v, AP_3D and AP_BEV at IoU 0.3) and its figure
+``fig:raw_trained_qual`` (BEV: ground truth, raw labels, predictions). Pure functions here; the
+command (``plot-train standalone``) and the demo call them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from plot_train.data.kitti.labels import read_label_file
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.eval.kitti_ap import KittiEvalConfig, KittiEvalResult, evaluate_kitti
+from plot_train.eval.labelset import LabelSet
+
+PAPER_TAB5_KITTI = {  # the paper's Tab. 5, KITTI rows (Car, R40): AP_3D@0.3 E/M/H, AP_BEV@0.3 E/M/H
+    "raw PLOT labels": ([59.82, 51.00, 45.40], [62.41, 54.18, 48.44]),
+    "MonoDETR trained on them": ([80.48, 60.83, 51.49], [83.06, 63.59, 54.15]),
+}
+
+
+def read_ground_truth(root: str | Path, ids: list[str]) -> dict[str, list[KittiObject]]:
+    """``root/label_2/<id>.txt`` for each id (KITTI object layout)."""
+    return {fid: read_label_file(Path(root) / "label_2" / f"{fid}.txt") for fid in ids}
+
+
+def evaluate_frames(gt: dict[str, list[KittiObject]], pred: dict[str, list[KittiObject]],
+                    classes: tuple[str, ...] = ("Car", "Pedestrian"),
+                    iou_thresholds: tuple[float, ...] = (0.5, 0.3)) -> KittiEvalResult:
+    """KITTI AP of ``pred`` against ``gt`` on the frames of ``gt`` (a missing prediction = none)."""
+    ids = sorted(gt)
+    g = LabelSet.from_objects([gt[i] for i in ids], ids)
+    d = LabelSet.from_objects([pred.get(i, []) for i in ids], ids)
+    return evaluate_kitti(g, d, KittiEvalConfig(classes=tuple(classes), iou_thresholds=tuple(iou_thresholds)))
+
+
+@dataclass
+class StandaloneRow:
+    """One row of the comparison: ``name``, whether a detector was trained, and its result."""
+
+    name: str
+    trained: bool
+    result: KittiEvalResult
+
+
+def standalone_table(rows: list[StandaloneRow], cls: str = "Car", iou: str = "0.3", with_paper: bool = True) -> str:
+    """Tab. 5 (top) layout: Train | AP_3D@iou E/M/H | AP_BEV@iou E/M/H (R40, %), plus the paper's rows."""
+    head = ["", "Train"] + [f"AP_3D@{iou} {d}" for d in ("Easy", "Mod.", "Hard")] + \
+        [f"AP_BEV@{iou} {d}" for d in ("Easy", "Mod.", "Hard")]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+    def fmt(v):
+        return "-" if v is None else f"{v:.2f}"
+
+    for r in rows:
+        js = r.result.to_json()[cls]
+        vals = js["3d"]["R40"][iou] + js["bev"]["R40"][iou]
+        lines.append(f"| {r.name} ({cls}) | {'yes' if r.trained else 'no'} | " + " | ".join(fmt(v) for v in vals) + " |")
+    if with_paper and cls == "Car" and iou == "0.3":
+        for name, (ap3d, apbev) in PAPER_TAB5_KITTI.items():
+            trained = "yes" if "trained" in name else "no"
+            lines.append(f"| paper, KITTI: {name} | {trained} | " + " | ".join(f"{v:.2f}" for v in ap3d + apbev) + " |")
+    return "\n".join(lines)
+
+
+def summary_numbers(result: KittiEvalResult, cls: str = "Car", iou: str = "0.3") -> dict[str, list[float | None]]:
+    js = result.to_json()[cls]
+    return {"AP_3D": js["3d"]["R40"][iou], "AP_BEV": js["bev"]["R40"][iou]}
+
+
+def _bev_boxes(ax, objs: list[KittiObject], color: str, style: str, label: str, classes: tuple[str, ...]) -> None:
+    from plot_train.geometry.boxes import bev_corners
+
+    first = True
+    for o in objs:
+        if o.type not in classes:
+            continue
+        c = bev_corners(o.location[None], o.dims[None], np.array([o.ry]))[0]
+        c = np.vstack([c, c[:1]])
+        ax.plot(c[:, 0], c[:, 1], style, color=color, lw=1.4, label=label if first else None)
+        first = False
+
+
+def bev_figure(path: str | Path, frames: list[str], gt: dict, raw: dict, pred: dict,
+               classes: tuple[str, ...] = ("Car", "Pedestrian", "Cyclist"), max_depth: float = 60.0) -> Path:
+    """BEV panels (x right, z forward, metres): ground truth (black), raw PLOT labels (orange),
+    trained detector (blue) for each of ``frames``; written atomically as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from plot_train.data.atomic import atomic_write_bytes
+
+    n = len(frames)
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 4.6), squeeze=False)
+    for ax, fid in zip(axes[0], frames):
+        _bev_boxes(ax, gt.get(fid, []), "black", "-", "ground truth", classes)
+        _bev_boxes(ax, raw.get(fid, []), "tab:orange", "--", "raw PLOT labels", classes)
+        _bev_boxes(ax, pred.get(fid, []), "tab:blue", "-", "trained detector", classes)
+        ax.plot([0, -max_depth * 0.6], [0, max_depth], color="0.7", lw=0.8)
+        ax.plot([0, max_depth * 0.6], [0, max_depth], color="0.7", lw=0.8)
+        ax.plot(0, 0, "k^")
+        ax.set_xlim(-25, 25)
+        ax.set_ylim(-2, max_depth)
+        ax.set_aspect("equal")
+        ax.set_title(f"frame {fid}", fontsize=9)
+        ax.set_xlabel("x (m)")
+    axes[0][0].set_ylabel("z (m)")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    for ax in axes[0][1:]:
+        h, lab = ax.get_legend_handles_labels()
+        for hh, ll in zip(h, lab):
+            if ll not in labels:
+                handles.append(hh)
+                labels.append(ll)
+    fig.legend(handles, labels, loc="lower center", ncol=3, fontsize=8)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def pick_frames(gt: dict[str, list[KittiObject]], n: int = 4, cls: str = "Car") -> list[str]:
+    """The ``n`` frames with the most ground-truth objects of ``cls`` (ties by name), for figures."""
+    ranked = sorted(gt, key=lambda f: (-sum(o.type == cls for o in gt[f]), f))
+    return sorted(ranked[:n])

@@ -1,0 +1,92 @@
+"""``plot-train label`` on a tiny synthetic world: layout, sidecars, poses, resumability, pictures."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from plot_train.data.kitti.labels import read_label_file
+from plot_train.data.kitti.poses import read_poses
+from plot_train.data.kitti.sidecar import read_sidecar
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    out = tmp_path_factory.mktemp("world")
+    from plot_train.cli import main
+
+    assert main(["synth", "--out", str(out), "--sequences", "1", "--frames", "12", "--seed", "5",
+                 "--resolution", "416", "128", "--objects", "6", "--threads", "1"]) == 0
+    return out
+
+
+def _label(world, out, *extra):
+    from plot_train.cli import main
+
+    return main(["label", "--data", str(world), "--layout", "synthetic", "--backend", "sim", "--preset", "clean",
+                 "--out", str(out), "--frames", "6", *extra])
+
+
+def test_label_writes_the_gt_layout_and_resumes(world, tmp_path, capsys):
+    out = tmp_path / "labels"
+    assert _label(world, out, "--pictures") == 0
+    seq = out / "sequences" / "0000"
+    files = sorted((seq / "label_2").glob("*.txt"))
+    assert [f.stem for f in files] == [f"{i:06d}" for i in range(12)]
+    objs = read_label_file(files[3])
+    side = read_sidecar(files[3])
+    assert objs and len(side["track_ids"]) == len(objs) == len(side["motion"]) == len(side["flags"])
+    assert side["provenance"]["perception"]["segmenter"]
+    # poses: 12 rows, chained across the two windows, close to the world's (clean depth)
+    est = read_poses(seq / "poses.txt")
+    gt = read_poses(world / "sequences" / "0000" / "poses.txt")
+    assert est.shape == (12, 4, 4)
+    assert np.linalg.norm(est[:, :3, 3] - gt[:, :3, 3], axis=1).max() < 0.3
+    assert (seq / "label_02.txt").is_file()  # tracking format, beside the GT's label_02.txt
+    assert list((out / "pictures").glob("*_bev.png")) and list((out / "clouds").glob("*.ply"))
+    text = capsys.readouterr().out
+    assert "windows labeled | 2" in text
+
+    # a second run redoes nothing; a lost marker redoes only its window
+    stamp = files[0].stat().st_mtime_ns
+    assert _label(world, out) == 0
+    assert "windows already done (skipped) | 2" in capsys.readouterr().out
+    assert files[0].stat().st_mtime_ns == stamp
+    markers = sorted((out / "windows").glob("*.json"))
+    markers[1].unlink()
+    assert _label(world, out) == 0
+    t = capsys.readouterr().out
+    assert "windows labeled | 1" in t and "skipped) | 1" in t
+    assert json.loads(markers[0].read_text())["window"] == "0000_000000"
+
+
+def test_shards_split_the_windows(world, tmp_path, capsys):
+    out = tmp_path / "sharded"
+    assert _label(world, out, "--shard", "0/2") == 0
+    assert _label(world, out, "--shard", "1/2") == 0
+    assert len(list((out / "windows").glob("*.json"))) == 2
+    assert read_poses(out / "sequences" / "0000" / "poses.txt").shape == (12, 4, 4)
+
+
+def test_object_layout_and_bad_arguments(world, tmp_path):
+    from plot_train.cli import main
+
+    out = tmp_path / "obj"
+    assert main(["label", "--data", str(world), "--layout", "kitti-object", "--backend", "sim", "--preset", "clean",
+                 "--out", str(out), "--frames", "5", "--limit", "1"]) == 0
+    assert (out / "training" / "label_2" / "000000.txt").is_file()
+    with pytest.raises(SystemExit):
+        main(["label", "--data", str(world), "--layout", "synthetic", "--out", str(out), "--shard", "3/2"])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("windw: 3\n")
+    with pytest.raises(ValueError, match="windw"):
+        main(["label", "--data", str(world), "--layout", "synthetic", "--out", str(out), "--config", str(bad)])
+
+
+def test_help_is_cheap():
+    r = subprocess.run([sys.executable, "-m", "plot_train.cli", "label", "--help"], capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[2])
+    assert r.returncode == 0 and "--shard" in r.stdout
