@@ -1,6 +1,6 @@
 """``plot-train ablate``: the paper's ablation tables on the fixed synthetic validation set.
 
-    plot-train ablate --table NAME [--config FILE] [--out DIR] [--worlds DIR] [--quick]
+    plot-train ablate --table NAME [--config FILE] [--out DIR] [--worlds DIR] [--preset NAME] [--quick]
 
 NAME is one of frames, gom, noise, camera-motion, intrinsics, labelacc, standalone, or ``all``
 (every table but standalone, which trains a detector: use ``plot-train standalone``). Each table
@@ -25,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=None, help="ablation YAML (default configs/ablation.yaml)")
     parser.add_argument("--out", default="runs/ablation", help="output folder (default runs/ablation)")
     parser.add_argument("--worlds", default=None, help="cache folder of the validation worlds (default OUT/worlds)")
+    parser.add_argument("--preset", default=None, help="sim perception preset of every table but noise "
+                        "(default: the config's, 'default'); e.g. clean to separate PLOT from perception noise")
     parser.add_argument("--quick", action="store_true", help="the config's quick: settings (small world)")
 
 
@@ -42,6 +44,17 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"plot-train ablate: {exc}", file=sys.stderr)
         return 2
+    if args.preset:
+        import dataclasses
+
+        from plot_train.ablation.config import validate
+
+        cfg = dataclasses.replace(cfg, preset=args.preset)
+        try:
+            validate(cfg, "--preset")
+        except ValueError as exc:
+            print(f"plot-train ablate: {exc}", file=sys.stderr)
+            return 2
     names = list(args.table)
     if "all" in names:
         names = [n for n in TABLE_NAMES if n != "standalone"]

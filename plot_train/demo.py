@@ -79,7 +79,6 @@ def run(args: argparse.Namespace) -> int:
 
     print("[2/3] PLOT labels (sim segmenter + depth, OpenCV flow tracker) and [3/3] detector training")
     result = run_standalone(cfg, out, report=report)
-    report.time("demo total", time.perf_counter() - t_start)
     report.write()
     print()
     print(result["table"])

@@ -90,7 +90,8 @@ def overfit_curve(steps: int) -> tuple[list[tuple], dict]:
 
     def log(s, loss, t, ap):
         curve.append((s, loss, t, ap))
-        print(f"step {s} loss {loss:.3f} {t:.0f} s", file=sys.stderr, flush=True)
+        extra = "" if ap is None else " " + json.dumps({k: round(v, 1) for k, v in ap.items() if "moderate" in k})
+        print(f"step {s} loss {loss:.3f} {t:.0f} s{extra}", file=sys.stderr, flush=True)
 
     with tempfile.TemporaryDirectory() as tmp:
         root = write_synthetic_kitti(Path(tmp), n_frames=4, seed=3)

@@ -44,6 +44,7 @@ class AblationConfig:
     window: int = 21
     frames_windows: tuple[int, ...] = (1, 3, 9, 21)
     perception_seed: int = 0
+    preset: str = "default"  # sim perception preset of every table but noise (which sets its own per row)
     classes: tuple[str, ...] = ("Car", "Pedestrian")
     focal_errors: tuple[float, ...] = (0.0, 0.05, 0.10)
     timing: TimingSpec = field(default_factory=TimingSpec)
@@ -107,6 +108,10 @@ def validate(cfg: AblationConfig, source: str) -> None:
         raise ValueError(f"{source}: window / frames_windows must be >= 1")
     if any(not 0 <= e < 0.5 for e in cfg.focal_errors):
         raise ValueError(f"{source}: focal_errors must lie in [0, 0.5)")
+    from plot_train.perception.sim_presets import PRESETS
+
+    if cfg.preset not in PRESETS:
+        raise ValueError(f"{source}: preset {cfg.preset!r} is not a sim preset; known: {sorted(PRESETS)}")
     if cfg.timing.frames < 1 or any(int(n) < 1 for n in cfg.timing.objects):
         raise ValueError(f"{source}: timing.frames / timing.objects must be >= 1")
 

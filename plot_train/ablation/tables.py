@@ -123,12 +123,12 @@ def table_frames(ctx: Context):
     for W in cfg.frames_windows:
         label = "1" if W == 1 else f"+{W - 1}"
         pc = PlotConfig(window=W, seed=cfg.perception_seed)
-        res = run_pass(seqs, "default", W, [Variant(label, pc)], perception_seed=cfg.perception_seed, log=ctx.log)
+        res = run_pass(seqs, cfg.preset, W, [Variant(label, pc)], perception_seed=cfg.perception_seed, log=ctx.log)
         row = _metrics(ctx, res.variants[label], {"window": W})
         row["seconds_perception_per_frame"] = res.seconds_perception / max(res.frames, 1)
         timing = {}
         for n, tseqs in timing_seqs.items():
-            tr = run_pass(tseqs, "default", W, [Variant(label, pc)], perception_seed=cfg.perception_seed)
+            tr = run_pass(tseqs, cfg.preset, W, [Variant(label, pc)], perception_seed=cfg.perception_seed)
             vr = tr.variants[label]
             timing[str(n)] = {"total": (tr.seconds_perception + vr.seconds_geometry) / max(tr.frames, 1),
                               "geometry": vr.seconds_geometry / max(tr.frames, 1),
@@ -157,7 +157,7 @@ def table_gom(ctx: Context):
     seqs, *_ = ctx.bench()
     on = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
     off = on.replace(**PRESETS["no_gom"])
-    res = run_pass(seqs, "default", cfg.window, [Variant("GOM on", on), Variant("GOM off", off)],
+    res = run_pass(seqs, cfg.preset, cfg.window, [Variant("GOM on", on), Variant("GOM off", off)],
                    perception_seed=cfg.perception_seed, log=ctx.log)
     rows, md_rows = [], []
     for key, name in (("off", "GOM off"), ("on", "GOM on")):
@@ -240,7 +240,7 @@ def table_camera_motion(ctx: Context):
     cfg = ctx.config
     seqs, *_ = ctx.bench()
     pc = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
-    res = run_pass(seqs, "default", cfg.window, [Variant("with", pc), Variant("without", pc, without_camera_motion)],
+    res = run_pass(seqs, cfg.preset, cfg.window, [Variant("with", pc), Variant("without", pc, without_camera_motion)],
                    perception_seed=cfg.perception_seed, log=ctx.log)
     rows, md_rows = [], []
     for key, name in (("off", "without"), ("on", "with")):
@@ -267,10 +267,10 @@ def table_intrinsics(ctx: Context):
     cfg = ctx.config
     seqs, *_ = ctx.bench()
     pc = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
-    est = estimated_intrinsics("default", cfg.perception_seed)
+    est = estimated_intrinsics(cfg.preset, cfg.perception_seed)
     variants = [Variant(f"focal {e:+.0%}", pc, focal_error(e) if e else None) for e in cfg.focal_errors]
     variants.append(Variant("sim depth model's estimate", pc, est))
-    res = run_pass(seqs, "default", cfg.window, variants, perception_seed=cfg.perception_seed, log=ctx.log)
+    res = run_pass(seqs, cfg.preset, cfg.window, variants, perception_seed=cfg.perception_seed, log=ctx.log)
     rows, md_rows = [], []
     for v in variants:
         row = _metrics(ctx, res.variants[v.name])
@@ -284,8 +284,8 @@ def table_intrinsics(ctx: Context):
                                                              *paper.ATAB5["estimated (UniDepth)"]))
     notes = ["Focal errors: fx and fy handed to PLOT are scaled by (1 + e); depth, masks and tracks are unchanged "
              "(the depth model's metric depth is not re-derived from the wrong K). The estimate row hands PLOT "
-             f"SimDepth's per-sequence K estimate (preset default, focal_error std "
-             f"{get_preset('default').depth.focal_error:.0%}; per-world errors in the JSON). Paper: KITTI, "
+             f"SimDepth's per-sequence K estimate (preset {cfg.preset}, focal_error std "
+             f"{get_preset(cfg.preset).depth.focal_error:.0%}; per-world errors in the JSON). Paper: KITTI, "
              "detector trained on the labels; its GT row is our +0 % row."]
     return _md(["Intrinsics"] + AP_HEADER, md_rows), rows, {k: {"AP_3D@0.3": v[0], "AP_BEV@0.3": v[1]}
                                                             for k, v in paper.ATAB5.items()}, notes
@@ -299,9 +299,9 @@ def table_labelacc(ctx: Context):
     cfg = ctx.config
     seqs, *_ = ctx.bench()
     pc = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
-    res = run_pass(seqs, "default", cfg.window, [Variant("PLOT", pc)], perception_seed=cfg.perception_seed,
+    res = run_pass(seqs, cfg.preset, cfg.window, [Variant("PLOT", pc)], perception_seed=cfg.perception_seed,
                    log=ctx.log)
-    base = baseline_labels(seqs, "default", pc, perception_seed=cfg.perception_seed)
+    base = baseline_labels(seqs, cfg.preset, pc, perception_seed=cfg.perception_seed)
     rows, md_rows = [], []
     by = {"single-frame baseline": _metrics(ctx, base, with_accuracy=True),
           "PLOT": _metrics(ctx, res.variants["PLOT"], with_accuracy=True)}
@@ -359,7 +359,7 @@ def run_table(name: str, ctx: Context) -> dict:
     head = [f"## {name} ({TABLES[name]})", "",
             f"Cells: ours (paper). Ours: raw PLOT labels, Car, KITTI AP R40 %, on {len(names)} frames of "
             f"{len(seqs)} synthetic sequences (seeds {list(w.seeds)}, {w.frames} frames, {w.width}x{w.height}, "
-            f"{w.n_objects} objects, sim perception preset per row), windows of {ctx.config.window} frames"
+            f"{w.n_objects} objects, sim perception preset {ctx.config.preset if name != 'noise' else 'per row'}), windows of {ctx.config.window} frames"
             f"{' (QUICK settings)' if ctx.config.quick else ''}.", "",
             f"Command: `{ctx.command}` ({date}, {seconds:.0f} s)", ""]
     text = "\n".join(head) + md + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"

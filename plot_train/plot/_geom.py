@@ -219,8 +219,8 @@ def box_corners(location: np.ndarray, dims: np.ndarray, ry: np.ndarray) -> np.nd
         dims = np.atleast_2d(dims)
         ry = np.atleast_1d(ry)
         out = []
-        for loc, (h, w, l), a in zip(location, dims, ry):
-            x = np.array([1, 1, -1, -1, 1, 1, -1, -1]) * l / 2
+        for loc, (h, w, length), a in zip(location, dims, ry):
+            x = np.array([1, 1, -1, -1, 1, 1, -1, -1]) * length / 2
             y = np.array([0, 0, 0, 0, -h, -h, -h, -h], float)
             z = np.array([1, -1, -1, 1, 1, -1, -1, 1]) * w / 2
             out.append(np.stack([x, y, z], 1) @ yaw_to_matrix(a).T + loc)

@@ -105,12 +105,11 @@ def fit_track_boxes(clouds: dict[int, np.ndarray], yaws: dict[int, float], cls: 
     for t in sparse:
         if cfg.size_prior_fallback and prior is not None:
             pts = clouds[t]
-            h, w, l = prior
+            h, w, length = prior
             med = np.median(pts, 0)
             ry = float(G.wrap_angle(yaws[t]))
-            # the visible points are the near surface: push the centre back by half the length/width
             loc = med + np.array([0.0, h / 2, 0.0])
-            out[t] = FrameBox(loc, np.array([h, w, l]), ry, ["size_prior"])
+            out[t] = FrameBox(loc, np.array([h, w, length]), ry, ["size_prior"])
     return out
 
 

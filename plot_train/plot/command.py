@@ -233,7 +233,6 @@ def _link(prev_last, first, perception, cfg):
 
 # ---------------------------------------------------------------------------------- run
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
     from tqdm import tqdm
 
     from plot_train.data.atomic import atomic_write_json

@@ -51,7 +51,7 @@ class PlotConfig:
     object_min_common: int = 6  # tracked object points shared by two frames to register them
     moving_displacement: float = 2.0  # m; appendix: moving when displacement exceeds this
     yaw_smoothing_frames: int = 3  # half-width of the local fit of the world trajectory direction
-    static_yaw: str = "pca"  # "pca" (paper), "lshape" (BEV rectangle fit), "auto": lshape on crisp clouds else pca
+    static_yaw: str = "auto"  # "pca" (paper), "lshape" (BEV rectangle fit), "auto": lshape on crisp clouds else pca
     resolve_static_flip: bool = True  # static yaw's 180 deg ambiguity: align with traffic / ego travel
 
     # --- Global Object Memory (Sec. 3.3) ---
@@ -94,7 +94,7 @@ class PlotConfig:
     min_box_points: int = 10  # fewer points -> prior fallback (flagged) or no box
     size_prior_fallback: bool = True
     complete_flat_axes: bool = True  # an axis seen under this fraction of the prior (one face only) takes
-    flat_axis_fraction: float = 0.35  # the prior's extent, the box growing away from the camera (flagged)
+    flat_axis_fraction: float = 0.6  # the prior's extent, the box growing away from the camera (flagged)
     size_priors: dict[str, tuple[float, float, float]] = field(
         default_factory=lambda: {"Car": (1.52, 1.63, 3.88), "Pedestrian": (1.76, 0.66, 0.84),
                                  "Cyclist": (1.74, 0.60, 1.76)}
@@ -136,7 +136,7 @@ class PlotConfig:
 
     # ------------------------------------------------------------------ (de)serialisation
     @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, source: str = "config") -> "PlotConfig":
+    def from_dict(cls, data: dict[str, Any] | None, source: str = "config") -> PlotConfig:
         """Build from a plain dict (e.g. parsed YAML); unknown keys raise ValueError naming them.
 
         A nested ``{"plot": {...}}`` dict is accepted too (the experiment YAML's section).
@@ -155,7 +155,7 @@ class PlotConfig:
         return cfg
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> "PlotConfig":
+    def from_yaml(cls, path: str | Path) -> PlotConfig:
         """Load a YAML file (flat keys, or a ``plot:`` section)."""
         import yaml
 
@@ -175,7 +175,7 @@ class PlotConfig:
         out["size_priors"] = {k: list(v) for k, v in self.size_priors.items()}
         return out
 
-    def replace(self, **changes: Any) -> "PlotConfig":
+    def replace(self, **changes: Any) -> PlotConfig:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 

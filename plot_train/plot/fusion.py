@@ -24,7 +24,6 @@ import numpy as np
 from plot_train.plot import _geom as G
 from plot_train.plot.motion import ObjectPoints, register_object
 
-
 REF_PROBE_FRAMES = 8  # frames on which the reference candidates are compared
 
 

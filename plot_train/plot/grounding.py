@@ -16,8 +16,8 @@ pairs under ``hungarian_iou`` (appendix: 0.4) are rejected after the assignment.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -149,19 +149,19 @@ def hull_mask_iou(points_xy: np.ndarray, mask: np.ndarray, mask_box: np.ndarray)
         return 0.0
     h, w = mask.shape
     pts = np.clip(np.rint(points_xy), [0, 0], [w - 1, h - 1]).astype(np.int32)
-    l = int(min(pts[:, 0].min(), mask_box[0]))
-    t = int(min(pts[:, 1].min(), mask_box[1]))
-    r = int(max(pts[:, 0].max(), mask_box[2]))
-    b = int(max(pts[:, 1].max(), mask_box[3]))
+    x0 = int(min(pts[:, 0].min(), mask_box[0]))
+    y0 = int(min(pts[:, 1].min(), mask_box[1]))
+    x1 = int(max(pts[:, 0].max(), mask_box[2]))
+    y1 = int(max(pts[:, 1].max(), mask_box[3]))
     # no overlap of the boxes -> IoU 0 without drawing anything
     if pts[:, 0].max() < mask_box[0] or pts[:, 0].min() > mask_box[2] or \
             pts[:, 1].max() < mask_box[1] or pts[:, 1].min() > mask_box[3]:
         return 0.0
-    canvas = np.zeros((b - t + 1, r - l + 1), np.uint8)
-    hull = cv2.convexHull((pts - [l, t]).astype(np.int32))
+    canvas = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
+    hull = cv2.convexHull((pts - [x0, y0]).astype(np.int32))
     cv2.fillConvexPoly(canvas, hull, 1)
     a = canvas.astype(bool)
-    m = mask[t:b + 1, l:r + 1]
+    m = mask[y0:y1 + 1, x0:x1 + 1]
     union = np.logical_or(a, m).sum()
     return float(np.logical_and(a, m).sum() / union) if union else 0.0
 

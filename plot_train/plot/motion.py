@@ -128,7 +128,7 @@ def trajectory_yaw_world(world: dict[int, np.ndarray], half: int) -> dict[int, f
     fr = np.array(sorted(world))
     xz = np.array([world[t][[0, 2]] for t in fr])
     out = {}
-    for i, t in enumerate(fr):
+    for t in fr:
         sel = np.abs(fr - t) <= half
         if sel.sum() < 2:
             sel = np.ones_like(sel)

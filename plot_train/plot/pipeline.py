@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -29,13 +28,21 @@ from plot_train.data.kitti.objects import KittiObject
 from plot_train.perception.protocols import Instances, Perception
 from plot_train.plot import _geom as G
 from plot_train.plot.boxes import fit_track_boxes, to_kitti
-from plot_train.plot.camera_motion import CameraMotion, estimate_camera_motion
+from plot_train.plot.camera_motion import estimate_camera_motion
 from plot_train.plot.config import PlotConfig
 from plot_train.plot.fusion import fuse_object, lift_mask, remove_outliers
 from plot_train.plot.grounding import Grounding, ground_window
 from plot_train.plot.memory import detection_centres, run_memory
-from plot_train.plot.motion import (ego_heading, lshape_yaw, object_points, resolve_flip, robust_endpoint_displacement,
-                                    trajectory_yaw_world, yaw_camera_to_world, yaw_world_to_camera)
+from plot_train.plot.motion import (
+    ego_heading,
+    lshape_yaw,
+    object_points,
+    resolve_flip,
+    robust_endpoint_displacement,
+    trajectory_yaw_world,
+    yaw_camera_to_world,
+    yaw_world_to_camera,
+)
 
 
 @dataclass
@@ -84,7 +91,7 @@ class WindowLabels:
     stats: dict[str, float] = field(default_factory=dict)
 
     @staticmethod
-    def empty(sequence: str, frame_ids: list[int], reason: str) -> "WindowLabels":
+    def empty(sequence: str, frame_ids: list[int], reason: str) -> WindowLabels:
         T = len(frame_ids)
         return WindowLabels(sequence, list(frame_ids), [[] for _ in range(T)], [[] for _ in range(T)],
                             [[] for _ in range(T)], [[] for _ in range(T)], np.tile(np.eye(4), (T, 1, 1)),
@@ -123,7 +130,6 @@ def label_window(window: Window, perception: Perception, config: PlotConfig | No
                  return_clouds: bool = False) -> WindowLabels:
     """Label one window (see module docstring). Never raises on bad input (the reason is logged)."""
     config = config or PlotConfig()
-    ids = [f.key[1] for f in window.frames] if window.frames else []
     if len(window.frames) == 0:
         return WindowLabels.empty(window.sequence, [], "empty window: nothing to label")
     t0 = time.perf_counter()
@@ -237,13 +243,13 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
     tick = time.perf_counter()
     moving_heads: dict[str, list[float]] = {}
     yaws_all = {}
-    for tr, fused, clouds, ref, ref_cloud, world, disp in per_track:
+    for tr, _fused, clouds, _ref, _ref_cloud, world, disp in per_track:
         if disp > config.moving_displacement and len(world) >= 2:
             yw = trajectory_yaw_world(world, config.yaw_smoothing_frames)
             yaws_all[tr.track_id] = {t: yaw_world_to_camera(yw[t], cm.cam_to_ref[t]) for t in clouds if t in yw}
             moving_heads.setdefault(tr.cls, []).append(float(np.median(list(yw.values()))))
     ego = ego_heading(cm.cam_to_ref)
-    for tr, fused, clouds, ref, ref_cloud, world, disp in per_track:
+    for tr, _fused, clouds, ref, ref_cloud, _world, _disp in per_track:
         if tr.track_id in yaws_all:
             continue
         ry_ref = static_yaw(ref_cloud, config.static_yaw)

@@ -89,7 +89,7 @@ def save_clouds_ply(folder: str | Path, name: str, labels) -> list[Path]:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     out = []
-    for tid, (ref, pts) in (labels.clouds or {}).items():
+    for tid, (_ref, pts) in (labels.clouds or {}).items():
         if len(pts) == 0:
             continue
         pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(pts, float)))

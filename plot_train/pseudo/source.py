@@ -131,7 +131,10 @@ class PlotLabelSource:
             t0 = time.perf_counter()
             window = spec.load()
             labels = label_window(window, self.perception(), PlotConfig.from_dict(self.plot_config))
-            self.seconds_labeling += time.perf_counter() - t0
+            seconds = time.perf_counter() - t0
+            self.seconds_labeling += seconds
+            log.info("PLOT labeled window %s %d-%d in %.1f s (pid %d)", spec.sequence, spec.start, spec.stop - 1,
+                     seconds, os.getpid())
             return labels_to_body(labels, spec.identity())
 
         return self.cache.get_or_compute(self.key_of(spec), compute)

@@ -73,10 +73,12 @@ def test_quick_tables_write_markdown_and_json(tiny):
     assert cm["without"]["pose_ate"] > cm["with"]["pose_ate"]
 
 
-def test_ground_truth_as_labels_scores_100(tiny):
-    """The harness end to end: GT objects handed in as labels reach AP 100 on every difficulty."""
-    from plot_train.ablation.bench_set import ground_truth, load_bench
+def test_ground_truth_as_labels_are_all_true_positives(tiny):
+    """The harness end to end: GT objects handed in as labels are all true positives."""
+    from plot_train.ablation.bench_set import ground_truth, kitti_scaled, load_bench
     from plot_train.ablation.runner import ap_row, kitti_ap
+    from plot_train.eval.kitti_ap import KittiEvalConfig, evaluate_kitti
+    from plot_train.eval.labelset import LabelSet
 
     root, _ = tiny
     seqs = load_bench(root / "worlds", [7], 1, frames=8, width=310, height=94, n_objects=8)
@@ -94,9 +96,20 @@ def test_ground_truth_as_labels_scores_100(tiny):
     car = gt.type == "Car"
     h375 = (gt.bbox[:, 3] - gt.bbox[:, 1]) * 375.0 / 94
     assert (car & (h375 > 25) & (gt.occluded <= 2) & (gt.truncated <= 0.5)).sum() >= 1
-    row = ap_row(kitti_ap(gt, labels, names, 94, ("Car",)))
-    assert row["3d"][2] == 100.0 and row["bev"][2] == 100.0
-    assert all(v in (0.0, 100.0) for v in row["3d"] + row["bev"])  # 0 only where no valid GT exists
+    det = LabelSet.from_objects([labels.get(n, []) for n in names], names)
+    cfg = KittiEvalConfig(classes=("Car",), iou_thresholds=(0.3,), metrics=("3d", "bev"))
+    res = evaluate_kitti(kitti_scaled(gt, 94), kitti_scaled(det, 94), cfg)
+    for metric in ("3d", "bev"):
+        c = res.curves[("Car", metric, "0.3", "hard", None)]
+        assert c.n_gt >= 1
+        # every sampled recall point has precision 1; the devkit samples one threshold per true
+        # positive, so with n_gt < 41 the curve stops after n_gt points (AP R40 = (n_gt - 1) / 40)
+        assert len(c.thresholds) == min(c.n_gt, 41)
+        np.testing.assert_allclose(c.precision[: len(c.thresholds)], 1.0)
+        assert c.ap_r40 == pytest.approx(100.0 * (min(c.n_gt, 41) - 1) / 40.0)
+    # ap_row reads the same numbers out of the JSON
+    assert ap_row(kitti_ap(gt, labels, names, 94, ("Car",)))["3d"][2] == pytest.approx(
+        res.curves[("Car", "3d", "0.3", "hard", None)].ap_r40, abs=1e-3)
     assert moving.shape == (len(gt),)
 
 

@@ -10,7 +10,7 @@ from monodetr import build_model, config_from_dict, count_parameters
 
 from plot_train.train.config import load_config
 
-from .conftest import SYN_H, SYN_W, TINY_MODEL
+from .conftest import TINY_MODEL
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -49,7 +49,7 @@ def test_train_then_predict_commands(synthetic_kitti, tmp_path):
 
     cfg = {"seed": 0, "model": dict(TINY_MODEL, num_classes=1),
            "data": {"root": str(synthetic_kitti), "train_split": "all", "val_split": "all",
-                    "resolution": [SYN_W, SYN_H], "classes": ["Car"], "batch_size": 2, "num_workers": 0},
+                    "resolution": [128, 64], "classes": ["Car"], "batch_size": 2, "num_workers": 0},
            "trainer": {"max_epochs": 1, "log_every_n_steps": 1}, "eval": {"iou_thresholds": [0.5]}}
     cpath = tmp_path / "tiny.yaml"
     cpath.write_text(yaml.safe_dump(cfg))

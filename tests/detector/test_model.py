@@ -15,14 +15,14 @@ from monodetr import (
 
 from .conftest import TINY_MODEL
 
-P2 = torch.tensor([[300.0, 0, 130, 20], [0, 300, 48, 0], [0, 0, 1, 0.005]])
+P2 = torch.tensor([[150.0, 0, 64, 10], [0, 150, 32, 0], [0, 0, 1, 0.005]])
 
 
 def _target(heading):
     return encode_boxes(labels=torch.tensor([0, 2]), location=torch.tensor([[1.0, 1.6, 12.0], [-3.0, 1.7, 25.0]]),
                         dims=torch.tensor([[1.5, 1.6, 3.9], [1.7, 0.6, 1.8]]), ry=torch.tensor([0.3, -2.0]),
-                        boxes2d_px=torch.tensor([[130.0, 40, 190, 80], [70.0, 42, 95, 60]]), P2=P2,
-                        image_size=(96, 256), heading=heading)
+                        boxes2d_px=torch.tensor([[65.0, 20, 95, 40], [35.0, 21, 48, 30]]), P2=P2,
+                        image_size=(64, 128), heading=heading)
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def model():
 
 def test_output_shapes_train_and_eval(model):
     m, crit, cfg = model
-    x = torch.randn(2, 3, 96, 256)
+    x = torch.randn(2, 3, 64, 128)
     P = P2.expand(2, 3, 4)
     m.train()
     out = m(x, P)
@@ -44,7 +44,7 @@ def test_output_shapes_train_and_eval(model):
     assert out.final.dims.shape == (2, Q, 3) and out.final.heading.shape == (2, Q, 24)
     assert out.final.depth.shape == (2, Q) and out.final.depth_log_std.shape == (2, Q)
     assert len(out.aux) == cfg.dec_layers - 1
-    assert out.depth_logits.shape == (2, 81, 6, 16) and out.weighted_depth.shape == (2, 6, 16)
+    assert out.depth_logits.shape == (2, 81, 4, 8) and out.weighted_depth.shape == (2, 4, 8)
     m.eval()
     with torch.no_grad():
         out = m(x, P)
@@ -54,9 +54,9 @@ def test_output_shapes_train_and_eval(model):
 def test_losses_finite_and_backward(model):
     m, crit, _ = model
     m.train()
-    x = torch.randn(2, 3, 96, 256)
+    x = torch.randn(2, 3, 64, 128)
     out = m(x, P2.expand(2, 3, 4))
-    losses = crit(out, [_target(m.heading_coder), EncodedBoxes.empty()], 96)
+    losses = crit(out, [_target(m.heading_coder), EncodedBoxes.empty()], 64)
     expected = {"class", "box", "giou", "center", "depth", "dims", "heading", "depth_map"}
     assert expected <= set(losses.terms) and "aux0/class" in losses.terms
     assert all(torch.isfinite(v) for v in losses.terms.values())
@@ -69,14 +69,14 @@ def test_losses_finite_and_backward(model):
 def test_empty_targets_nan_free(model):
     m, crit, cfg = model
     m.train()
-    out = m(torch.zeros(1, 3, 96, 256), P2.expand(1, 3, 4))
-    losses = crit(out, [EncodedBoxes.empty()], 96)
+    out = m(torch.zeros(1, 3, 64, 128), P2.expand(1, 3, 4))
+    losses = crit(out, [EncodedBoxes.empty()], 64)
     assert torch.isfinite(losses.total)
     losses.total.backward()
     m.eval()
     with torch.no_grad():
-        out = m(torch.zeros(1, 3, 96, 256), P2.expand(1, 3, 4))
-    det = decode_detections(out, P2.expand(1, 3, 4), (96, 256), num_queries=cfg.num_queries,
+        out = m(torch.zeros(1, 3, 64, 128), P2.expand(1, 3, 4))
+    det = decode_detections(out, P2.expand(1, 3, 4), (64, 128), num_queries=cfg.num_queries,
                             heading=m.heading_coder, threshold=0.0)[0]
     assert len(det) == min(50, cfg.num_queries * 3)
     for f in ("scores", "location", "dims", "ry", "boxes2d"):
@@ -88,9 +88,9 @@ def test_decode_threshold_drops_low_scores(model):
     m, _, cfg = model
     m.eval()
     with torch.no_grad():
-        out = m(torch.zeros(1, 3, 96, 256), P2.expand(1, 3, 4))
+        out = m(torch.zeros(1, 3, 64, 128), P2.expand(1, 3, 4))
     # fresh heads sit at the focal prior p = 0.01 < 0.2: nothing survives the official threshold
-    det = decode_detections(out, P2.expand(1, 3, 4), (96, 256), num_queries=cfg.num_queries, heading=m.heading_coder)
+    det = decode_detections(out, P2.expand(1, 3, 4), (64, 128), num_queries=cfg.num_queries, heading=m.heading_coder)
     assert len(det[0]) == 0
 
 
@@ -104,6 +104,6 @@ def test_config_unknown_key_is_named():
 def test_bad_input_shapes_fail_at_the_door(model):
     m, _, _ = model
     with pytest.raises(ValueError, match="multiples of 32"):
-        m(torch.zeros(1, 3, 100, 256), P2.expand(1, 3, 4))
+        m(torch.zeros(1, 3, 100, 128), P2.expand(1, 3, 4))
     with pytest.raises(ValueError, match="P2"):
-        m(torch.zeros(1, 3, 96, 256), torch.zeros(1, 3, 3))
+        m(torch.zeros(1, 3, 64, 128), torch.zeros(1, 3, 3))

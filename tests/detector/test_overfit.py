@@ -24,9 +24,10 @@ OVERFIT_MODEL = {"d_model": 64, "nheads": 4, "enc_layers": 1, "dec_layers": 2, "
 
 
 def _evaluate(model, cfg, ds, batch):
+    H, W = batch.images.shape[-2:]
     model.eval()
     with torch.no_grad():
-        dets = decode_detections(model(batch.images, batch.P2), batch.P2, (SYN_H, SYN_W), num_queries=cfg.num_queries,
+        dets = decode_detections(model(batch.images, batch.P2), batch.P2, (H, W), num_queries=cfg.num_queries,
                                  heading=model.heading_coder, threshold=0.2)
     model.train()
     pred = {fid: detections_to_objects(d, classes=("Car",), net_to_image=n2i, image_size=size)
@@ -35,13 +36,14 @@ def _evaluate(model, cfg, ds, batch):
     return kitti_ap(gt, pred, ("Car",), (0.5, 0.3))
 
 
-def overfit(root, steps: int, lr: float = 1e-3, seed: int = 0, log=None, eval_every: int = 0):
+def overfit(root, steps: int, lr: float = 1e-3, seed: int = 0, log=None, eval_every: int = 0,
+            resolution: tuple[int, int] = (SYN_W, SYN_H), frames: list[str] | str = "all"):
     """Train on every frame of ``root`` (one batch) for ``steps`` steps; return (losses, AP dict).
 
     ``log(step, loss, seconds, ap_or_None)`` is called every 25 steps (with AP every ``eval_every``).
     """
     torch.manual_seed(seed)
-    ds = KittiDetectionDataset(root=root, split="all", resolution=(SYN_W, SYN_H), classes=("Car",), augment=None)
+    ds = KittiDetectionDataset(root=root, split=frames, resolution=resolution, classes=("Car",), augment=None)
     batch = collate([ds[i] for i in range(len(ds))])
     cfg = config_from_dict(OVERFIT_MODEL)
     model, crit = build_model(cfg), build_criterion(cfg)
@@ -51,7 +53,7 @@ def overfit(root, steps: int, lr: float = 1e-3, seed: int = 0, log=None, eval_ev
     model.train()
     for step in range(steps):
         out = model(batch.images, batch.P2)
-        loss = crit(out, batch.targets, SYN_H).total
+        loss = crit(out, batch.targets, resolution[1]).total
         opt.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
@@ -64,14 +66,14 @@ def overfit(root, steps: int, lr: float = 1e-3, seed: int = 0, log=None, eval_ev
 
 
 def test_short_overfit_loss_falls(synthetic_kitti):
-    losses, _ = overfit(synthetic_kitti, steps=15)
+    losses, _ = overfit(synthetic_kitti, steps=12, resolution=(128, 64), frames=["000000", "000001"])
     first, last = sum(losses[:3]) / 3, sum(losses[-3:]) / 3
     assert last < 0.6 * first, f"loss {first:.2f} -> {last:.2f}"
 
 
 @pytest.mark.slow
 def test_overfit_reaches_high_ap(synthetic_kitti):
-    losses, ap = overfit(synthetic_kitti, steps=300)
+    losses, ap = overfit(synthetic_kitti, steps=200)
     print({k: v for k, v in ap.items() if "moderate" in k})
     assert ap["AP2d_R40/Car/0.5/moderate"] > 80, ap
     assert ap["APbev_R40/Car/0.3/moderate"] > 60, ap

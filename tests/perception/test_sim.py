@@ -118,6 +118,8 @@ def test_outputs_do_not_depend_on_call_order(seq, world):
         np.testing.assert_array_equal(a[i].masks, b.masks)
         assert a[i].classes == b.classes
         np.testing.assert_array_equal(da[i], dep2.estimate(frames[i]).depth)
+    # provenance never tells true from false detections
+    assert all(set(x.source) <= {"sim"} for x in a)
     other = SimDepth(world, "default", seed=4).estimate(frames[0]).depth
     assert not np.array_equal(other, da[0])
 

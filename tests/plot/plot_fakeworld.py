@@ -60,7 +60,7 @@ class FakeWorld:
         self.poses = []  # cam_t -> world (= cam_0)
         pos = np.zeros(3)
         yaw = 0.0
-        for t in range(self.T):
+        for _ in range(self.T):
             P = np.eye(4)
             P[:3, :3] = rot_y(yaw)
             P[:3, 3] = pos
@@ -87,12 +87,12 @@ class FakeWorld:
                 s[~np.isfinite(s) | (s <= 0.1)] = np.inf
                 best = np.minimum(best, s)
             for i, ob in enumerate(self.objects):
-                h, w, l = ob.dims
+                h, w, length = ob.dims
                 Ro = rot_y(ob.ry)
                 oo = Ro.T @ (o - ob.location(t))
                 do = d @ Ro  # rows: Ro^T d
-                lo = np.array([-l / 2, -h, -w / 2])
-                hi = np.array([l / 2, 0.0, w / 2])
+                lo = np.array([-length / 2, -h, -w / 2])
+                hi = np.array([length / 2, 0.0, w / 2])
                 t1 = (lo - oo) / do
                 t2 = (hi - oo) / do
                 tmin = np.nanmax(np.minimum(t1, t2), 1)

@@ -3,18 +3,18 @@
 import numpy as np
 import pytest
 
-from tests.plot.plot_fakeworld import rot_y
 from plot_train.plot.config import PlotConfig
 from plot_train.plot.fusion import lift_mask, remove_outliers
 from plot_train.plot.pipeline import label_window
+from tests.plot.plot_fakeworld import rot_y
 
 
 def box_surface(obj, step=0.15):
     """Sample points on the 5 non-bottom faces of a KITTI box (camera frame)."""
-    h, w, l = obj.dims
-    xs, ys, zs = np.arange(-l / 2, l / 2 + 1e-9, step), np.arange(-h, 1e-9, step), np.arange(-w / 2, w / 2 + 1e-9, step)
+    h, w, length = obj.dims
+    xs, ys, zs = np.arange(-length / 2, length / 2 + 1e-9, step), np.arange(-h, 1e-9, step), np.arange(-w / 2, w / 2 + 1e-9, step)
     faces = []
-    for x in (-l / 2, l / 2):
+    for x in (-length / 2, length / 2):
         Y, Z = np.meshgrid(ys, zs)
         faces.append(np.column_stack([np.full(Y.size, x), Y.ravel(), Z.ravel()]))
     for z in (-w / 2, w / 2):

@@ -8,9 +8,9 @@ from plot_train.perception.protocols import Instances
 from plot_train.plot.grounding import build_queries, hull_mask_iou, hungarian, mask_boxes
 
 
-def _rect_mask(h, w, l, t, r, b):
+def _rect_mask(h, w, left, top, right, bottom):
     m = np.zeros((h, w), bool)
-    m[t:b + 1, l:r + 1] = True
+    m[top:bottom + 1, left:right + 1] = True
     return m
 
 

@@ -6,8 +6,14 @@ from hypothesis import strategies as st
 
 from plot_train.geometry.rotations import yaw_to_matrix
 from plot_train.plot import _geom as G
-from plot_train.plot.motion import (lshape_yaw, resolve_flip, robust_endpoint_displacement, trajectory_yaw_world,
-                                    yaw_camera_to_world, yaw_world_to_camera)
+from plot_train.plot.motion import (
+    lshape_yaw,
+    resolve_flip,
+    robust_endpoint_displacement,
+    trajectory_yaw_world,
+    yaw_camera_to_world,
+    yaw_world_to_camera,
+)
 from plot_train.plot.pipeline import label_window
 
 

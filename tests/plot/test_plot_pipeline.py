@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from tests.plot.plot_fakeworld import CAR, FakeObject, FakeWorld
 from plot_train.data.frames import Window
 from plot_train.eval.kitti_ap import KittiEvalConfig, evaluate_kitti
 from plot_train.eval.labelset import LabelSet
 from plot_train.perception.protocols import DepthPrediction, Instances
 from plot_train.plot.config import PlotConfig
 from plot_train.plot.pipeline import WindowLabels, label_window, single_frame_baseline
+from tests.plot.plot_fakeworld import CAR, FakeObject, FakeWorld
 
 
 def _ap(worlds, per_frame):

@@ -154,10 +154,14 @@ class KittiObjectAdjacent:
         return self.mapping[index]
 
     def drive(self, ref: RawFrameRef) -> FrameSequence:
+        """The raw drive of ``ref``: RAW/DATE/DRIVE, or RAW/DRIVE when there is no DATE folder (the
+        synthetic world's ``sequences/NNNN`` with mapping date ``synthetic``)."""
         key = (ref.date, ref.drive)
         if key not in self._drives:
-            self._drives[key] = load_kitti_raw_drive(self.raw_root / ref.date / ref.drive,
-                                                     calib_dir=self.raw_root / ref.date, camera=self.camera)
+            folder = self.raw_root / ref.date / ref.drive
+            if not folder.is_dir() and (self.raw_root / ref.drive).is_dir():
+                folder = self.raw_root / ref.drive
+            self._drives[key] = load_kitti_raw_drive(folder, calib_dir=folder.parent, camera=self.camera)
         return self._drives[key]
 
     def window(self, index: int) -> Window:
@@ -167,8 +171,8 @@ class KittiObjectAdjacent:
         try:
             pos = seq.position_of(ref.frame)
         except KeyError:
-            raise FileNotFoundError(f"raw frame {ref.frame:010d} of object frame {index:06d} not in "
-                                    f"{self.raw_root / ref.date / ref.drive}/image_0{self.camera}/data") from None
+            raise FileNotFoundError(f"raw frame {ref.frame:010d} of object frame {index:06d} not in drive "
+                                    f"{seq.meta.get('drive_dir')}") from None
         return keyframe_window(seq, pos, self.size)
 
     def windows(self, indices: list[int]) -> Iterator[tuple[int, Window]]:

@@ -8,7 +8,10 @@ Layout (KITTI raw devkit ``readme.txt``)::
     DATE/<drive>/oxts/data/NNNNNNNNNN.txt              30 OXTS values
 
 Any folder holding ``image_0c/data`` is accepted as a drive (the real sample's drive folder is
-``clip_sync``). Timestamps: seconds since the drive's first image from ``timestamps.txt``; without
+``clip_sync``). The per-sequence layout the synthetic world writes (``SEQ/image_02/NNNNNN.png``,
+``SEQ/calib.txt`` in the object / tracking calibration format, ``SEQ/poses.txt`` KITTI odometry
+rows cam_t -> cam_0) is read too: flat ``image_0c/`` when there is no ``data/``, ``calib.txt``
+when the day's calibration files are absent, ``poses.txt`` when there is no OXTS. Timestamps: seconds since the drive's first image from ``timestamps.txt``; without
 it, index / 10 (KITTI's 10 Hz). Poses (cam_t -> cam_0 of the chosen camera) come from OXTS when
 ``oxts/data`` and ``calib_imu_to_velo.txt`` are there, else ``FrameSequence.poses`` is None.
 """
@@ -27,7 +30,7 @@ from plot_train.data.loaders._io import (
     numbered_files,
     require_dir,
 )
-from plot_train.data.loaders.calib import read_raw_calib
+from plot_train.data.loaders.calib import read_object_calib, read_raw_calib
 from plot_train.data.loaders.oxts import imu_poses_to_camera, oxts_to_imu_poses, read_oxts_folder
 from plot_train.data.loaders.source import FrameRecord, FrameSequence
 
@@ -37,13 +40,25 @@ KITTI_FPS = 10.0
 def find_raw_drives(root: str | os.PathLike, camera: int = 2) -> list[Path]:
     """Drive folders under ``root`` (or ``root`` itself) that hold ``image_0c/data``; sorted."""
     root = require_dir(root, "KITTI raw folder")
-    sub = f"image_0{camera}/data"
-    if (root / sub).is_dir():
+    sub = f"image_0{camera}"
+    if _is_drive(root, camera):
         return [root]
-    found = sorted(p.parent.parent for p in root.glob(f"**/{sub}") if p.is_dir())
+    found = sorted(p.parent for p in root.glob(f"**/{sub}") if _is_drive(p.parent, camera))
     if not found:
-        raise FileNotFoundError(f"no KITTI raw drive (a folder with {sub}/) under {root}")
+        raise FileNotFoundError(f"no KITTI raw drive (a folder with {sub}/data/) under {root}")
     return found
+
+
+def _is_drive(folder: Path, camera: int) -> bool:
+    img = folder / f"image_0{camera}"
+    if (img / "data").is_dir():
+        return True
+    return img.is_dir() and (folder / "calib.txt").is_file()
+
+
+def _image_dir(drive: Path, camera: int) -> Path:
+    img = drive / f"image_0{camera}"
+    return img / "data" if (img / "data").is_dir() or not img.is_dir() else img
 
 
 def read_timestamps(path: Path) -> np.ndarray:
@@ -72,9 +87,13 @@ def load_kitti_raw_drive(drive_dir: str | os.PathLike, *, calib_dir: str | os.Pa
     in frame keys) defaults to the drive folder's name. ``velo_to_cam`` is Velodyne -> camera c.
     """
     drive = require_dir(drive_dir, "KITTI raw drive")
-    calib = read_raw_calib(calib_dir if calib_dir is not None else drive.parent, camera=camera)
+    day = Path(calib_dir) if calib_dir is not None else drive.parent
+    if not (day / "calib_cam_to_cam.txt").is_file() and (drive / "calib.txt").is_file():
+        calib = read_object_calib(drive / "calib.txt", camera=camera)
+    else:
+        calib = read_raw_calib(day, camera=camera)
     name = name or drive.name
-    images = numbered_files(drive / f"image_0{camera}" / "data", IMAGE_SUFFIXES, "KITTI raw images")
+    images = numbered_files(_image_dir(drive, camera), IMAGE_SUFFIXES, "KITTI raw images")
     ids = [i for i, _ in images]
     ts_path = drive / f"image_0{camera}" / "timestamps.txt"
     stamps = None
@@ -95,6 +114,14 @@ def load_kitti_raw_drive(drive_dir: str | os.PathLike, *, calib_dir: str | os.Pa
     oxts_dir = drive / "oxts" / "data"
     if oxts_dir.is_dir() and calib.imu_to_cam() is not None:
         poses = imu_poses_to_camera(oxts_to_imu_poses(read_oxts_folder(oxts_dir, ids)), calib.imu_to_cam())
+    elif (drive / "poses.txt").is_file():
+        from plot_train.data.kitti.poses import read_poses
+
+        all_poses = read_poses(drive / "poses.txt")
+        if max(ids) >= len(all_poses):
+            raise FileFormatError(drive / "poses.txt", None, f"{len(all_poses)} poses, but image {max(ids)} exists")
+        first_inv = np.linalg.inv(all_poses[ids[0]])
+        poses = np.einsum("ij,tjk->tik", first_inv, all_poses[ids])
     return FrameSequence(name=name, records=records, poses=poses, velo_to_cam=calib.velo_to_cam(),
                          meta={"layout": "kitti-raw", "drive_dir": drive, "calib": calib, "camera": camera})
 

@@ -1,0 +1,184 @@
+"""Self-training rounds: the trained detector's predictions merged back into the PLOT labels.
+
+Round 0 trains on PLOT labels. Each next round predicts on the training keyframes with the
+previous round's detector, merges those predictions with the PLOT labels by the rule below, and
+trains again, starting from the previous round's weights.
+
+Merge rule (per training keyframe; distances in the BEV plane x-z of the keyframe's camera, metres):
+
+1. **Keep PLOT tracks.** Every PLOT label stays: they are temporally consistent by construction.
+2. **Refine sparse boxes.** A PLOT box fitted from a cloud too sparse for its own extents (its
+   sidecar flags contain ``size_prior`` or ``size_prior_axis``) takes the size of the most
+   confident prediction of the same class within ``match_distance`` with score >= ``refine_score``,
+   keeping PLOT's bottom centre and yaw.
+3. **Add confident, consistent predictions.** A prediction with score >= ``add_score`` and no
+   PLOT label of any class within ``match_distance`` is added only if another keyframe of the same
+   PLOT window has a prediction of the same class within ``agree_distance`` of it once both are
+   mapped into one camera frame with PLOT's own camera poses (``cam_to_ref``). Moving objects can
+   fail that test; that costs recall, never adds a label that only one frame saw.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.pseudo.source import PlotLabelSource
+
+
+@dataclass(frozen=True)
+class MergeRule:
+    """Thresholds of the merge rule (module docstring)."""
+
+    add_score: float = 0.6
+    refine_score: float = 0.5
+    match_distance: float = 2.0
+    agree_distance: float = 1.5
+
+
+@dataclass
+class MergeStats:
+    kept: int = 0
+    refined: int = 0
+    added: int = 0
+    rejected_unconfirmed: int = 0
+
+
+def _xz(o: KittiObject) -> np.ndarray:
+    return np.array([o.location[0], o.location[2]])
+
+
+def _to_ref(o: KittiObject, cam_to_ref: np.ndarray) -> np.ndarray:
+    p = cam_to_ref[:3, :3] @ o.location + cam_to_ref[:3, 3]
+    return np.array([p[0], p[2]])
+
+
+def merge_window(frames: dict[str, tuple[list[KittiObject], list[list[str]], list[KittiObject], np.ndarray]],
+                 rule: MergeRule, stats: MergeStats) -> dict[str, list[KittiObject]]:
+    """Merge the keyframes of one PLOT window.
+
+    ``frames``: frame id -> (PLOT objects, their flags, predictions, cam_to_ref (4, 4) of that
+    keyframe). Returns frame id -> merged objects.
+    """
+    in_ref = {fid: [(_to_ref(p, T), p) for p in preds] for fid, (_, _, preds, T) in frames.items()}
+    out = {}
+    for fid, (plot_objs, flags, preds, _T) in frames.items():
+        merged = []
+        for o, f in zip(plot_objs, flags):
+            o = dataclasses.replace(o)
+            if any(x.startswith("size_prior") for x in f):
+                cands = [p for p in preds if p.type == o.type and (p.score or 0) >= rule.refine_score
+                         and np.linalg.norm(_xz(p) - _xz(o)) < rule.match_distance]
+                if cands:
+                    best = max(cands, key=lambda p: p.score or 0)
+                    o.dims = best.dims.copy()
+                    stats.refined += 1
+            merged.append(o)
+            stats.kept += 1
+        for p, (p_ref, _) in zip(preds, in_ref[fid]):
+            if (p.score or 0) < rule.add_score:
+                continue
+            if any(np.linalg.norm(_xz(p) - _xz(o)) < rule.match_distance for o in plot_objs):
+                continue
+            confirmed = any(q.type == p.type and np.linalg.norm(q_ref - p_ref) < rule.agree_distance
+                            for other, items in in_ref.items() if other != fid for q_ref, q in items)
+            if confirmed:
+                merged.append(dataclasses.replace(p))
+                stats.added += 1
+            else:
+                stats.rejected_unconfirmed += 1
+        out[fid] = merged
+    return out
+
+
+def merge_predictions(source: PlotLabelSource, predictions: dict[str, list[KittiObject]],
+                      rule: MergeRule = MergeRule()) -> tuple[dict[str, list[KittiObject]], MergeStats]:
+    """Merged labels of every training keyframe of ``source`` (module docstring), and counts."""
+    from plot_train.pseudo.serialize import body_frame_objects
+
+    by_window: dict[tuple, list[str]] = {}
+    for fid, spec in source.specs.items():
+        by_window.setdefault(tuple(sorted(spec.identity().items())), []).append(fid)
+    stats = MergeStats()
+    merged: dict[str, list[KittiObject]] = {}
+    for fids in by_window.values():
+        spec = source.specs[fids[0]]
+        body, _ = source.window_body(spec)
+        frames = {}
+        for fid in fids:
+            t = source.specs[fid].keyframe
+            entry = next(f for f in body["frames"] if int(f["frame"]) == int(t))
+            pos = [int(f["frame"]) for f in body["frames"]].index(int(t))
+            T = np.asarray(body["cam_to_ref"][pos], float)
+            frames[fid] = (body_frame_objects(body, t), entry["flags"], predictions.get(fid, []), T)
+        merged.update(merge_window(frames, rule, stats))
+    return merged, stats
+
+
+def dict_source(labels: dict[str, list[KittiObject]]):
+    """A label source (frame id -> objects) over a dict; picklable for DataLoader workers."""
+    return _DictSource(labels)
+
+
+class _DictSource:
+    def __init__(self, labels: dict[str, list[KittiObject]]) -> None:
+        self.labels = labels
+
+    def __call__(self, frame_id: str) -> list[KittiObject]:
+        return list(self.labels.get(frame_id, []))
+
+
+def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(), round_epochs: int | None = None,
+                  progress: bool = True) -> dict:
+    """R rounds (module docstring). Writes OUT/selftrain.{md,json} and OUT/round_<r>/ checkpoints;
+    returns the per-round table and numbers."""
+    from plot_train.data.atomic import atomic_write_json, atomic_write_text
+    from plot_train.report import Report, markdown_table
+    from plot_train.train.config import replace
+    from plot_train.train.experiment import label_split
+    from plot_train.train.runner import fit, load_module, predict
+    from plot_train.train.standalone import evaluate_frames, read_ground_truth
+
+    out = Path(out)
+    report = Report(f"plot-train selftrain ({rounds} rounds)", out, config=cfg.to_dict())
+    train_source, _ = label_split(cfg, cfg.data.train_split, progress=progress)
+    train_ids = sorted(train_source.specs)
+    from plot_train.pseudo.windows import read_split_ids
+
+    val_ids = read_split_ids(cfg.data.root, cfg.data.val_split)
+    gt_val = read_ground_truth(cfg.data.root, val_ids)
+    ious = tuple(float(v) for v in cfg.eval.iou_thresholds)
+    classes = tuple(c for c in cfg.data.classes if c in ("Car", "Pedestrian", "Cyclist"))
+    rows, numbers = [], []
+    labels_source = train_source
+    ckpt = None
+    for r in range(rounds):
+        stats = MergeStats(kept=sum(len(train_source(f)) for f in train_ids)) if r == 0 else None
+        if r > 0:
+            preds = predict(load_module(ckpt), cfg, train_ids)
+            merged, stats = merge_predictions(train_source, preds, rule)
+            labels_source = dict_source(merged)
+        rcfg = cfg if (r == 0 or round_epochs is None) else replace(cfg, "trainer", max_epochs=round_epochs)
+        module, ckpt_r = fit(rcfg, out / f"round_{r}", train_label_source=labels_source,
+                             init_from=ckpt if r > 0 else None, progress=progress)
+        ckpt = ckpt_r
+        module = load_module(ckpt) if ckpt else module
+        res = evaluate_frames(gt_val, predict(module, cfg, val_ids), classes, ious)
+        js = res.to_json()
+        c0 = classes[0]
+        lab = str(ious[-1])
+        rows.append([r, stats.kept, stats.refined, stats.added, *js[c0]["3d"]["R40"][lab], *js[c0]["bev"]["R40"][lab]])
+        numbers.append({"round": r, "merge": dataclasses.asdict(stats), "val": js, "checkpoint": str(ckpt)})
+    head = ["round", "PLOT labels", "refined", "added",
+            *[f"AP_3D@{ious[-1]} {d}" for d in ("E", "M", "H")], *[f"AP_BEV@{ious[-1]} {d}" for d in ("E", "M", "H")]]
+    table = markdown_table(head, rows)
+    atomic_write_text(out / "selftrain.md", f"Validation AP ({classes[0]}, R40, %) per round\n\n{table}\n")
+    atomic_write_json(out / "selftrain.json", {"rule": dataclasses.asdict(rule), "rounds": numbers})
+    report.add(f"Validation AP per round ({classes[0]}, R40, %)", table)
+    report.add("Merge rule", "\n".join(ln.strip() for ln in (__doc__ or "").split("Merge rule", 1)[1].splitlines()))
+    report.write()
+    return {"table": table, "rounds": numbers}
