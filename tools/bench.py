@@ -14,7 +14,8 @@ Parts:
   eval      KITTI AP evaluator seconds on 3,769 frames (tools/bench_eval.py ``main``).
   detector  detector images/s forward+backward, small and official configs, CPU
             (tools/bench_detector.py, one fresh process per config).
-  loader    detector data-loader samples/s through the PLOT label source: first epoch on an empty
+  loader    detector data-loader samples/s: per sample on a cache miss / hit (tools/bench_pseudo.py), and
+            per epoch through the PLOT label source: first epoch on an empty
             cache (misses label their window; the window's other keyframes are then hits) and second
             epoch (all hits: pure loading).
 Worlds are written under --work (default a temporary folder) and reused between parts.
@@ -47,10 +48,10 @@ def machine() -> str:
             f"{os.getloadavg()[0]:.1f}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
 
 
-def world(work: Path, seed: int, frames: int, objects: int, res: tuple[int, int]) -> Path:
+def world(work: Path, seed: int, frames: int, objects: int, res: tuple[int, int], sequences: int = 1) -> Path:
     from plot_train.ablation.bench_set import ensure_world
 
-    return ensure_world(work, seed, 1, frames=frames, width=res[0], height=res[1], n_objects=objects)
+    return ensure_world(work, seed, sequences, frames=frames, width=res[0], height=res[1], n_objects=objects)
 
 
 def growth(x, y) -> float:
@@ -168,12 +169,17 @@ def part_detector(a) -> None:
 
 
 def part_loader(a) -> None:
+    print("### Data loader, per sample (tools/bench_pseudo.py: label-cache miss vs hit)\n")
+    out = subprocess.run([sys.executable, str(ROOT / "tools" / "bench_pseudo.py"), "--repeats", str(a.repeats)],
+                         cwd=ROOT, capture_output=True, text=True)
+    print(out.stdout.strip() if out.returncode == 0 else f"bench_pseudo failed ({out.returncode}):\n{out.stderr[-2000:]}")
+    print()
     from plot_train.pseudo.source import PlotLabelSource, PseudoSettings
     from plot_train.pseudo.windows import read_split_ids, synthetic_keyframe_specs
     from plot_train.train.config import AugmentConfig
     from plot_train.train.kitti_dataset import KittiDetectionDataset
 
-    root = world(a.work, 73, 40, 10, a.resolution)
+    root = world(a.work, 73, 60, 10, a.resolution, sequences=2)  # 4 keyframes per sequence, 3 windows
     obj = root / "object" / "training"
     ids = read_split_ids(obj, "trainval")
     settings = PseudoSettings()

@@ -55,11 +55,11 @@ def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
                      image_size=(H, W), heading=model.heading_coder)
     targets = [t if i % 2 == 0 else EncodedBoxes.empty() for i in range(batch)]
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-5)
-    times = []
+    times, cpu_times = [], []
     for i in range(iters + 1):
         if device.startswith("cuda"):
             torch.cuda.synchronize()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = model(images, P2)
         loss = crit(out, targets, H).total
         opt.zero_grad()
@@ -69,10 +69,12 @@ def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
             torch.cuda.synchronize()
         if i > 0:  # the first iteration warms up allocators and kernels
             times.append((time.perf_counter() - t0) / batch)
+            cpu_times.append((time.process_time() - c0) / batch)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     res = {"config": config_path, "resolution": f"{W}x{H}", "backbone": cfg.backbone.name, "d_model": cfg.d_model,
            "params_total": params["total"], "params_backbone": params["backbone"],
-           "sec_per_image": statistics.median(times), "batch": batch, "iters": iters, "peak_rss_mb": peak_mb,
+           "sec_per_image": statistics.median(times),
+           "cpu_sec_per_image": statistics.median(cpu_times), "batch": batch, "iters": iters, "peak_rss_mb": peak_mb,
            "threads": torch.get_num_threads(), "device": device}
     if device.startswith("cuda"):
         res["peak_cuda_mb"] = torch.cuda.max_memory_allocated() / 2**20
@@ -119,18 +121,19 @@ def main() -> int:
         rows.append(json.loads(out.strip().splitlines()[-1]))
     if rows:
         cuda = a.device.startswith("cuda")
-        print("| config | backbone | input | d_model | params (total / backbone) | fwd+bwd s/image (median) | "
-              "peak RSS MB |" + (" peak CUDA MB |" if cuda else ""))
-        print("|---|---|---|---|---|---|---|" + ("---|" if cuda else ""))
+        print("| config | backbone | input | d_model | params (total / backbone) | fwd+bwd wall s/image (median) | "
+              "fwd+bwd CPU s/image (all threads) | peak RSS MB |" + (" peak CUDA MB |" if cuda else ""))
+        print("|---|---|---|---|---|---|---|---|" + ("---|" if cuda else ""))
         for r in rows:
             line = (f"| {r['config']} | {r['backbone']} | {r['resolution']} | {r['d_model']} | "
                     f"{r['params_total'] / 1e6:.2f} M / {r['params_backbone'] / 1e6:.2f} M | "
-                    f"{r['sec_per_image']:.3f} | {r['peak_rss_mb']:.0f} |")
+                    f"{r['sec_per_image']:.3f} | {r['cpu_sec_per_image']:.3f} | {r['peak_rss_mb']:.0f} |")
             if cuda:
                 line += f" {r['peak_cuda_mb']:.0f} |"
             print(line)
         print(f"\nbatch {a.batch}, {a.iters} timed iterations after one warm-up, device {a.device}, "
-              f"torch threads {rows[0]['threads']}, load average {os.getloadavg()[0]:.1f} at the end")
+              f"torch threads {rows[0]['threads']}, load average {os.getloadavg()[0]:.1f} at the end "
+              f"({os.cpu_count()} CPUs)")
     if a.overfit_steps:
         curve, ap = overfit_curve(a.overfit_steps)
         k2d, kbev = "AP2d_R40/Car/0.5/moderate", "APbev_R40/Car/0.3/moderate"

@@ -47,7 +47,7 @@ def ap_table(world: Path, preset: str, window: int = 20):
 
     p = sim_perception(world, preset, seed=0)
     cfg = PlotConfig()
-    gts, plot, base, ates = [], [], [], []
+    gts, plot, base, ates, seqs = [], [], [], [], {}
     for s in list_sequences(world):
         truth = load_truth(world, s)
         for w in sequence_windows(world, s, window):
@@ -55,16 +55,33 @@ def ap_table(world: Path, preset: str, window: int = 20):
             P = truth.poses[w.frame_ids]
             rel = np.linalg.inv(P[0]) @ P
             ates.append(np.linalg.norm(lab.cam_to_ref[:, :3, 3] - rel[:, :3, 3], axis=1)[1:])
+            g_tr, p_tr = {}, {}
             for i, f in enumerate(w.frame_ids):
                 gts.append([o for _, o in truth.labels.get(f, [])])
                 plot.append(lab.objects[i])
                 base.append(single_frame_baseline(w.frames[i], p, cfg).objects[0])
+                g_tr[f] = [(tid, o) for tid, o in truth.labels.get(f, []) if o.type != "DontCare"]
+                p_tr[f] = list(zip(lab.track_ids[i], lab.objects[i]))
+            seqs[f"{s}_{w.frame_ids[0]}"] = (g_tr, p_tr)
     cfg_e = KittiEvalConfig(classes=("Car", "Pedestrian"), iou_thresholds=(0.5, 0.3))
     gt = LabelSet.from_objects(gts)
     res = {name: evaluate_kitti(gt, LabelSet.from_objects(d), cfg_e).to_json() for name, d in
            (("PLOT", plot), ("single-frame", base))}
     n_gt = {c: int(sum(o.type == c for f in gts for o in f)) for c in ("Car", "Pedestrian")}
-    return res, np.concatenate(ates) if ates else np.zeros(0), len(gts), n_gt
+    extra = {}
+    try:  # label accuracy (AP2D / AOE / ASE near-mid-far) and ID switches, from the evaluation package
+        from plot_train.eval.label_accuracy import accuracy_to_json, evaluate_label_accuracy
+        from plot_train.eval.tracking import evaluate_tracking, tracking_to_json
+
+        gts_nodc = [[o for o in f if o.type != "DontCare"] for f in gts]
+        gl = LabelSet.from_objects(gts_nodc)
+        extra["labels"] = {name: accuracy_to_json(evaluate_label_accuracy(gl, LabelSet.from_objects(d)))
+                           for name, d in (("PLOT", plot), ("single-frame", base))}
+        extra["tracking"] = {c: tracking_to_json(evaluate_tracking(seqs, classes=(c,)))
+                             for c in ("Car", "Pedestrian")}
+    except Exception as exc:  # the evaluation package is another helper's; report, do not fail
+        extra["error"] = repr(exc)
+    return res, np.concatenate(ates) if ates else np.zeros(0), len(gts), n_gt, extra
 
 
 def fmt(v):
@@ -131,7 +148,7 @@ def main() -> int:
               f"{args.frames} frames at {args.resolution[0]}x{args.resolution[1]}, 20-frame windows\n")
         for preset in args.presets:
             t0 = time.perf_counter()
-            res, ate, n_frames, n_gt = ap_table(world, preset)
+            res, ate, n_frames, n_gt, extra = ap_table(world, preset)
             print(f"### sim preset `{preset}` ({n_frames} frames, GT rows {n_gt}, {time.perf_counter() - t0:.0f} s)\n")
             print("| labeler | class | AP_BEV@0.5 E/M/H | AP_3D@0.5 E/M/H | AP_BEV@0.3 E/M/H | AP_3D@0.3 E/M/H |")
             print("|---|---|---|---|---|---|")
@@ -144,6 +161,24 @@ def main() -> int:
                     print(f"| {name} | {c} | {cells[0]} | {cells[1]} | {cells[2]} | {cells[3]} |")
             print(f"\ncamera-motion ATE (m, per frame vs window start): median {np.median(ate):.3f}, "
                   f"mean {ate.mean():.3f}, p90 {np.percentile(ate, 90):.3f}, max {ate.max():.3f}\n")
+            if "labels" in extra:
+                print("| labeler | class | AP2D all/near/mid/far (%) | AOE (rad) | ASE |")
+                print("|---|---|---|---|---|")
+                for name, tab in extra["labels"].items():
+                    for c in ("Car", "Pedestrian"):
+                        b = tab[c]["all"]
+                        keys = list(b)
+                        ap = "/".join("-" if b[k]["AP2D"] is None else f"{b[k]['AP2D']:.1f}" for k in keys)
+                        aoe = "/".join("-" if b[k]["AOE"] is None else f"{b[k]['AOE']:.2f}" for k in keys)
+                        ase = "/".join("-" if b[k]["ASE"] is None else f"{b[k]['ASE']:.2f}" for k in keys)
+                        print(f"| {name} | {c} | {ap} ({'/'.join(keys)}) | {aoe} | {ase} |")
+                print()
+                for c, tr in extra["tracking"].items():
+                    o = tr.get("OVERALL", {})
+                    print(f"tracking {c} (per window, BEV gate 2 m): {o}")
+                print()
+            elif "error" in extra:
+                print(f"(label accuracy / tracking not measured: {extra['error']})\n")
     if not args.skip_timing:
         print("## Seconds per frame, geometry stages only (perception precomputed), 20-frame window 1242x375\n")
         print("| objects in world | detections / frame | tracks | s / frame | grounding-free stages (camera, memory, "

@@ -62,14 +62,37 @@ def fill_depth_nearest(depth: np.ndarray, radius: float, edge: float = 0.1) -> n
 
 
 # ---------------------------------------------------------------------------------- runs
+class WholeBoxSegmenter:
+    """Diagnosis wrapper: the inner segmenter's instances with each mask replaced by its whole box
+    (``Instances.boxes``), so the labeler samples background queries outside the whole boxes, as a
+    ``sample_background`` that excluded ``Instances.boxes`` would. ``name = "<inner>+wholebox"``."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.name = f"{getattr(inner, 'name', 'segmenter')}+wholebox"
+
+    def segment(self, frame, prompts):
+        from plot_train.perception.boxes import box_mask
+        from plot_train.perception.protocols import Instances
+
+        inst = self.inner.segment(frame, prompts)
+        if len(inst) == 0 or inst.boxes is None:
+            return inst
+        masks = np.stack([box_mask(b, frame.width, frame.height) for b in inst.boxes])
+        return Instances(masks=masks, classes=inst.classes, scores=inst.scores, boxes=inst.boxes,
+                         source=["whole_box"] * len(inst))
+
+
 @dataclass
 class MotionRun:
-    """Camera motion of one perception setting over a sequence's windows.
+    """Camera motion of one run over a sequence's windows.
 
-    ``windows[k]``: (start, stop) positions; ``cam_to_ref[k]`` (T_k, 4, 4) camera t -> window's first
-    camera; ``links[k]``: (4, 4) window k's first camera -> window k-1's last camera (None for k = 0
-    or when the link registration failed: identity used); ``poses`` (T, 4, 4) cam_t -> cam_0 of the
-    whole chained sequence. Seconds are wall-clock.
+    ``windows[k]``: (start, stop) positions; ``cam_to_ref[k]`` (T_k, 4, 4) camera t -> the window's
+    first camera; ``links[k]``: (4, 4) window k's first camera -> window k-1's last camera (None for
+    k = 0 or a failed link: identity used); ``poses`` (T, 4, 4) cam_t -> cam_0 of the chained
+    sequence; ``bg_visible[k]`` (T_k,) fraction of the window's background tracks visible
+    (forward-backward consistent) per frame; ``bg_with_depth[k]`` (T_k,) fraction of the visible ones
+    whose pixel has usable depth. Seconds are wall-clock, per frame of the sequence.
     """
 
     name: str
@@ -80,10 +103,58 @@ class MotionRun:
     n_points: list[np.ndarray]
     methods: list[list[str]]
     n_background: list[int]
-    bg_visible: list[np.ndarray]  # (T_k,) fraction of the window's background tracks visible (FB-consistent)
-    bg_with_depth: list[np.ndarray]  # (T_k,) fraction of visible background tracks with usable depth
+    bg_visible: list[np.ndarray]
+    bg_with_depth: list[np.ndarray]
     seconds: dict[str, float] = field(default_factory=dict)
     log: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Perceived:
+    """Perception of every window of a sequence (``run_perception`` outputs) and of the 2-frame links
+    between consecutive windows (``links[k]`` for window k > 0, None for k = 0). Seconds wall-clock."""
+
+    windows: list[tuple[int, int]]
+    perceptions: list
+    links: list
+    K: np.ndarray
+    seconds_perception: float
+    seconds_links: float
+
+
+def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = True) -> Perceived:
+    """Run the labeler's perception over ``seq`` (a loaders FrameSequence) window by window.
+
+    Mirrors ``plot-train label``: ``window_spans(len(seq), size, min_last=min(5, size))`` windows and
+    ``run_perception`` per window; with ``chain``, also the perception of the 2-frame window
+    (previous window's last frame, this window's first) that ``plot_train.plot.command._link``
+    registers (object_points=1).
+    """
+    from plot_train.data.frames import Window
+    from plot_train.data.loaders.windows import window_spans
+    from plot_train.plot.pipeline import run_perception
+
+    size = int(window or cfg.window)
+    spans = window_spans(len(seq), size, min_last=min(5, size))
+    wps, links = [], []
+    t_perc = t_link = 0.0
+    prev_last = None
+    K = None
+    for a, b in spans:
+        win = seq.window(a, b)
+        K = np.asarray(win.frames[0].K, float)
+        t0 = time.perf_counter()
+        wps.append(run_perception(win, perception, cfg))
+        t_perc += time.perf_counter() - t0
+        if chain and prev_last is not None:
+            t0 = time.perf_counter()
+            links.append(run_perception(Window(seq.name, [prev_last, win.frames[0]]), perception,
+                                        cfg.replace(object_points=1)))
+            t_link += time.perf_counter() - t0
+        else:
+            links.append(None)
+        prev_last = win.frames[-1]
+    return Perceived(spans, wps, links, K, t_perc, t_link)
 
 
 def _camera_motion(wp, K, cfg, depth_fill: float, fill_edge: float, visibility_threshold=None):
@@ -103,63 +174,45 @@ def _camera_motion(wp, K, cfg, depth_fill: float, fill_edge: float, visibility_t
     return cm, depths
 
 
-def run_camera_motion(seq, perception, cfg, *, name: str, window: int | None = None, depth_fill: float = 0.0,
-                      fill_edge: float = 0.1, chain: bool = True) -> MotionRun:
-    """Camera motion of ``perception`` over ``seq`` (a loaders FrameSequence), window by window.
-
-    Mirrors ``plot-train label``: ``window_spans(len(seq), size, min_last=min(5, size))`` windows,
-    ``run_perception`` + ``estimate_camera_motion`` per window, and the 2-frame link between windows
-    (object_points=1, visibility threshold 0, as ``plot_train.plot.command._link``).
-    """
-    from plot_train.data.frames import Window
-    from plot_train.data.loaders.windows import window_spans
+def camera_motion(perceived: Perceived, cfg, *, name: str, depth_fill: float = 0.0, fill_edge: float = 0.1
+                  ) -> MotionRun:
+    """PLOT's camera motion (``estimate_camera_motion`` with the PlotConfig values the labeler passes)
+    on each perceived window, chained through the link registrations (visibility threshold 0, as
+    ``plot_train.plot.command._link``; a failed link chains with the identity, logged)."""
     from plot_train.plot.camera_motion import lift_tracks
-    from plot_train.plot.pipeline import run_perception
 
-    size = int(window or cfg.window)
-    spans = window_spans(len(seq), size, min_last=min(5, size))
-    out = MotionRun(name, spans, [], [], np.zeros((0, 4, 4)), [], [], [], [], [])
-    t_perc = t_cm = t_link = 0.0
+    K = perceived.K
+    out = MotionRun(name, perceived.windows, [], [], np.zeros((0, 4, 4)), [], [], [], [], [])
     poses: list[np.ndarray] = []
-    prev_last = None
-    for k, (a, b) in enumerate(spans):
-        win = seq.window(a, b)
-        K = np.asarray(win.frames[0].K, float)
+    t_cm = 0.0
+    for k, wp in enumerate(perceived.perceptions):
         t0 = time.perf_counter()
-        wp = run_perception(win, perception, cfg)
-        t1 = time.perf_counter()
         cm, depths = _camera_motion(wp, K, cfg, depth_fill, fill_edge)
-        t2 = time.perf_counter()
-        t_perc += t1 - t0
-        t_cm += t2 - t1
+        link = None
+        if perceived.links[k] is not None:
+            lcm, _ = _camera_motion(perceived.links[k], K, cfg, depth_fill, fill_edge, visibility_threshold=0.0)
+            link = lcm.cam_to_ref[1] if lcm.ok[1] else None
+            if link is None:
+                out.log.append(f"window {k}: link to window {k - 1} failed; identity used")
+        t_cm += time.perf_counter() - t0
         g = wp.grounding
         vis = g.tracks.visibility[:, g.background]
         _, z = lift_tracks(g.tracks.tracks[:, g.background], vis, depths, K)
         out.cam_to_ref.append(cm.cam_to_ref)
+        out.links.append(link)
         out.n_points.append(cm.n_points)
         out.methods.append(list(cm.method))
         out.n_background.append(int(len(g.background)))
-        out.bg_visible.append(vis.mean(1) if vis.size else np.zeros(len(win.frames)))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            out.bg_with_depth.append(np.nan_to_num((z > 0).sum(1) / np.maximum(vis.sum(1), 1)))
+        out.bg_visible.append(vis.mean(1) if vis.size else np.zeros(len(cm.method)))
+        out.bg_with_depth.append((z > 0).sum(1) / np.maximum(vis.sum(1), 1))
         out.log.extend(f"window {k}: {line}" for line in cm.log)
-        link = None
-        if chain and k > 0 and prev_last is not None:
-            t3 = time.perf_counter()
-            lw = run_perception(Window(seq.name, [prev_last, win.frames[0]]), perception, cfg.replace(object_points=1))
-            lcm, _ = _camera_motion(lw, K, cfg, depth_fill, fill_edge, visibility_threshold=0.0)
-            link = lcm.cam_to_ref[1] if lcm.ok[1] else None
-            t_link += time.perf_counter() - t3
-            if link is None:
-                out.log.append(f"window {k}: link to window {k - 1} failed; identity used")
-        out.links.append(link)
         base = (poses[-1] @ (link if link is not None else np.eye(4))) if poses else np.eye(4)
         poses.extend(base @ c for c in cm.cam_to_ref)
-        prev_last = win.frames[-1]
     out.poses = np.stack(poses)
-    n = len(seq)
-    out.seconds = {"perception_per_frame": t_perc / n, "camera_motion_per_frame": t_cm / n,
-                   "link_per_frame": t_link / n, "total_per_frame": (t_perc + t_cm + t_link) / n}
+    n = len(out.poses)
+    out.seconds = {"perception_per_frame": perceived.seconds_perception / n,
+                   "link_perception_per_frame": perceived.seconds_links / n, "camera_motion_per_frame": t_cm / n}
+    out.seconds["total_per_frame"] = sum(out.seconds.values())
     return out
 
 
@@ -169,24 +222,37 @@ def per_window_reference(ref_poses: np.ndarray, span: tuple[int, int]) -> np.nda
     return np.einsum("ij,tjk->tik", np.linalg.inv(ref_poses[a]), ref_poses[a:b])
 
 
+def position_rmse(poses_est: np.ndarray, poses_ref: np.ndarray) -> float:
+    """RMSE (m) of camera positions with no alignment: both trajectories start at the same camera
+    (cam_0 = identity), so none is needed, and unlike an SE(3)-aligned ATE it cannot hide a
+    trajectory that runs backwards along a straight line (a 180 degree rotation aligns that)."""
+    d = np.asarray(poses_est)[:, :3, 3] - np.asarray(poses_ref)[:, :3, 3]
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+
 def evaluate(run: MotionRun, ref_poses: np.ndarray) -> dict:
     """Errors of ``run`` against the reference (T, 4, 4) cam_t -> cam_0: chained over the whole
-    sequence ("chained"), and window by window (mean of the windows' ATE / RTE / RRE)."""
+    sequence ("chained") and window by window against the reference in each window's first camera
+    ("window_mean": mean over windows). ``ate_m`` / ``rte_m`` / ``rre_deg`` are
+    ``trajectory_errors``'; ``ate0_m`` is :func:`position_rmse` (no alignment); ``travel_*`` the
+    signed forward (camera z) displacement of the last frame."""
     from plot_train.data.loaders.lidar_odometry import trajectory_errors
 
-    chained = trajectory_errors(run.poses, ref_poses)
-    per = [trajectory_errors(c, per_window_reference(ref_poses, s)) for c, s in zip(run.cam_to_ref, run.windows)]
-    travel_est = float(np.linalg.norm(run.poses[-1][:3, 3]))
-    travel_ref = float(np.linalg.norm(ref_poses[-1][:3, 3]))
+    chained = {**trajectory_errors(run.poses, ref_poses), "ate0_m": position_rmse(run.poses, ref_poses)}
+    per = []
+    for c, s in zip(run.cam_to_ref, run.windows):
+        ref_w = per_window_reference(ref_poses, s)
+        per.append({**trajectory_errors(c, ref_w), "ate0_m": position_rmse(c, ref_w)})
     registered = np.concatenate([np.array([m != "held" for m in ms]) for ms in run.methods])
+    inl = np.concatenate([n[1:] for n in run.n_points])
     return {
         "chained": chained,
         "per_window": per,
-        "window_mean": {k: float(np.mean([p[k] for p in per])) for k in ("ate_m", "rte_m", "rre_deg")},
-        "travel_est_m": travel_est,
-        "travel_ref_m": travel_ref,
+        "window_mean": {k: float(np.mean([p[k] for p in per])) for k in ("ate_m", "ate0_m", "rte_m", "rre_deg")},
+        "travel_est_m": float(run.poses[-1][2, 3]),
+        "travel_ref_m": float(ref_poses[-1][2, 3]),
         "registered_fraction": float(registered.mean()),
-        "median_inliers": float(np.median(np.concatenate([n[1:] for n in run.n_points]))),
+        "median_inliers": float(np.median(inl)) if inl.size else 0.0,
         "bg_with_depth": float(np.mean(np.concatenate(run.bg_with_depth))),
     }
 
@@ -207,30 +273,46 @@ def load_clip(path: str | Path, frames: int | None = None):
     return seq
 
 
-def build_runs(seq, boxes_dir: str | Path, share_tracker: bool = False) -> dict:
-    """The two perception bundles: {"none": ..., "boxes": ...} (LiDAR depth, DIS flow).
+def build_perceptions(seq, boxes_dir: str | Path, names=("none", "boxes"), share_tracker: bool = False) -> dict:
+    """Perception bundles by run name (LiDAR depth, DIS flow): ``none`` (no segmenter), ``boxes``
+    (the boxes segmenter on ``boxes_dir``, masks refined with the LiDAR depth) and ``boxes+wholebox``
+    (the same boxes, whole-box masks: :class:`WholeBoxSegmenter`).
 
-    ``share_tracker``: one FlowTracker for both, so the second run reuses the cached flows of each
-    window (fast tests; timings then do not mean anything for the second run).
+    ``share_tracker``: one FlowTracker for all, so later runs reuse the cached flows of a window
+    (fast tests; their tracking time is then not measured).
     """
     from plot_train.perception.protocols import Perception
     from plot_train.perception.registry import build_perception
 
-    none = build_perception(segmenter="none", depth="lidar", tracker="flow", sequences=[seq])
-    boxes = build_perception(segmenter="boxes", depth="lidar", tracker="flow", sequences=[seq],
-                             segmenter_options={"boxes": str(boxes_dir)})
-    if share_tracker:
-        boxes = Perception(segmenter=boxes.segmenter, depth=boxes.depth, tracker=none.tracker)
-    return {"none": none, "boxes": boxes}
+    out = {}
+    tracker = None
+    for name in names:
+        seg = "none" if name == "none" else "boxes"
+        opts = None if seg == "none" else {"boxes": str(boxes_dir)}
+        p = build_perception(segmenter=seg, depth="lidar", tracker="flow", sequences=[seq], segmenter_options=opts)
+        if name == "boxes+wholebox":
+            p = Perception(segmenter=WholeBoxSegmenter(p.segmenter), depth=p.depth, tracker=p.tracker)
+        elif name not in ("none", "boxes"):
+            raise ValueError(f"unknown run {name!r}; known: none, boxes, boxes+wholebox")
+        if share_tracker:
+            tracker = tracker or p.tracker
+            p = Perception(segmenter=p.segmenter, depth=p.depth, tracker=tracker)
+        out[name] = p
+    return out
 
 
 # ---------------------------------------------------------------------------------- main
-def _fmt_row(label, fill, ev, run):
+RUN_LABELS = {"none": "`--segmenter none`", "boxes": "`--segmenter boxes`",
+              "boxes+wholebox": "`--segmenter boxes`, background outside whole boxes*"}
+
+
+def _fmt_row(name, fill, ev, run):
     c, w = ev["chained"], ev["window_mean"]
-    return (f"| {label} | {fill} | {c['ate_m']:.3f} | {c['rte_m']:.3f} | {c['rre_deg']:.3f} | {w['ate_m']:.3f} | "
-            f"{w['rte_m']:.3f} | {w['rre_deg']:.3f} | {ev['travel_est_m']:.2f} / {ev['travel_ref_m']:.2f} | "
-            f"{ev['registered_fraction']:.2f} | {ev['median_inliers']:.0f} | {ev['bg_with_depth']:.3f} | "
-            f"{run.seconds['total_per_frame']:.2f} |")
+    fill_s = "0 (as labeler)" if fill <= 0 else f"{fill:g}*"
+    return (f"| {RUN_LABELS[name]} | {fill_s} | {c['ate_m']:.3f} | {c['ate0_m']:.3f} | {c['rte_m']:.3f} | "
+            f"{c['rre_deg']:.3f} | {w['ate_m']:.3f} | {w['ate0_m']:.3f} | {w['rte_m']:.3f} | {w['rre_deg']:.3f} | "
+            f"{ev['travel_est_m']:+.2f} / {ev['travel_ref_m']:+.2f} | {ev['registered_fraction']:.2f} | "
+            f"{ev['median_inliers']:.0f} | {ev['bg_with_depth']:.3f} | {run.seconds['total_per_frame']:.2f} |")
 
 
 def main() -> int:
@@ -238,11 +320,12 @@ def main() -> int:
     ap.add_argument("clip", help="KITTI raw DATE folder or drive (e.g. ../shared/data/kitti_raw_clip)")
     ap.add_argument("--frames", type=int, default=None, help="use the first N frames (default all)")
     ap.add_argument("--window", type=int, default=None, help="frames per window (default PlotConfig.window, 20)")
-    ap.add_argument("--segmenters", nargs="+", default=["none", "boxes"], choices=["none", "boxes"])
+    ap.add_argument("--runs", nargs="+", default=["none", "boxes"], choices=list(RUN_LABELS),
+                    help="boxes+wholebox: diagnosis, background sampled outside the whole boxes")
     ap.add_argument("--depth-fill", nargs="+", type=float, default=[0.0],
                     help="radii (px) of the nearest-LiDAR-depth fill given to camera motion; 0 = as the labeler")
     ap.add_argument("--fill-edge", type=float, default=0.1, help="relative depth spread that blocks the fill")
-    ap.add_argument("--threads", type=int, default=1, help="cv2.setNumThreads")
+    ap.add_argument("--threads", type=int, default=1, help="cv2.setNumThreads (default 1)")
     args = ap.parse_args()
 
     import cv2
@@ -256,36 +339,42 @@ def main() -> int:
     t0 = time.perf_counter()
     ref = lidar_reference_trajectory(seq, remove_vehicles=True)
     t_ref = (time.perf_counter() - t0) / len(seq)
+    rows, runs = [], []
     with tempfile.TemporaryDirectory() as tmp:
         write_lidar_boxes(ref, seq, Path(tmp) / "boxes")
-        rows, logs = [], []
-        for fill in args.depth_fill:
-            bundles = build_runs(seq, Path(tmp) / "boxes")
-            for name in args.segmenters:
-                run = run_camera_motion(seq, bundles[name], cfg, name=name, window=args.window, depth_fill=fill,
-                                        fill_edge=args.fill_edge)
+        bundles = build_perceptions(seq, Path(tmp) / "boxes", names=args.runs)
+        for name in args.runs:
+            # each run has its own FlowTracker, so every run's seconds include its own flow
+            perceived = perceive(seq, bundles[name], cfg, window=args.window)
+            for fill in args.depth_fill:
+                run = camera_motion(perceived, cfg, name=name, depth_fill=fill, fill_edge=args.fill_edge)
                 ev = evaluate(run, ref["poses"])
-                rows.append(_fmt_row(f"`--segmenter {name}`", f"{fill:g}" if fill > 0 else "0 (labeler)", ev, run))
-                logs.append((name, fill, run, ev))
-    print(f"\nPLOT camera motion vs LiDAR ICP (vehicles removed) on {seq.name}, {len(seq)} frames, windows "
-          f"{logs[0][2].windows}; DIS flow, LiDAR depth\n")
-    print("| run | depth fill (px) | ATE chained (m) | RTE (m/frame) | RRE (deg/frame) | ATE per window (m) | "
-          "RTE per window | RRE per window | travel est / ref (m) | frames registered | median inliers | "
-          "visible bg tracks with depth | s/frame |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+                rows.append(_fmt_row(name, fill, ev, run))
+                runs.append((name, fill, run, ev))
+    print(f"\nPLOT camera motion vs LiDAR point-to-plane ICP (vehicles removed) on {seq.name}, {len(seq)} frames, "
+          f"windows {runs[0][2].windows}; DIS flow tracker, LiDAR depth, PlotConfig defaults\n")
+    print("| run | depth fill (px) | ATE (m) | ATE unaligned (m) | RTE (m/frame) | RRE (deg/frame) | "
+          "per-window ATE | per-window ATE unaligned | per-window RTE | per-window RRE | forward travel est / ref (m) "
+          "| frames registered | median inliers | visible bg tracks with depth | s/frame |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(r)
-    print(f"\nreference: {t_ref:.2f} s/frame (clustering + ICP); vehicle boxes per frame: median "
-          f"{np.median([len(b) for b in ref['boxes']]):.0f}")
-    for name, fill, run, ev in logs:
+    print("\n`*` = diagnosis, not what the labeler does today (see the module docstring).")
+    print(f"\nreference: {t_ref:.2f} s/frame (ground RANSAC + DBSCAN clusters + ICP); vehicle boxes per frame: "
+          f"median {np.median([len(b) for b in ref['boxes']]):.0f}; mean ICP fitness {np.mean(ref['fitness']):.3f}")
+    for name, fill, run, ev in runs:
         vis = np.concatenate(run.bg_visible)
-        print(f"\n{name}, fill {fill:g}: background tracks per window {run.n_background}; visible fraction per frame "
-              f"median {np.median(vis):.3f}; methods {[sorted(set(m)) for m in run.methods]}; seconds/frame "
+        print(f"\n{name}, fill {fill:g}: background queries per window {run.n_background}; visible fraction "
+              f"per frame: median {np.median(vis):.3f}; methods {[sorted(set(m)) for m in run.methods]}; "
+              f"links {['ok' if x is not None else '-' for x in run.links]}; s/frame "
               + ", ".join(f"{k} {v:.3f}" for k, v in run.seconds.items()))
-        for line in run.log[:4]:
+        print("  per-window errors: " + "; ".join(
+            f"ATE {p['ate_m']:.3f} / unaligned {p['ate0_m']:.3f} / RTE {p['rte_m']:.3f} / RRE {p['rre_deg']:.3f}"
+            for p in ev["per_window"]))
+        for line in run.log[:3]:
             print(f"  log: {line}")
-        if len(run.log) > 4:
-            print(f"  log: ... {len(run.log) - 4} more lines")
+        if len(run.log) > 3:
+            print(f"  log: ... {len(run.log) - 3} more lines")
     return 0
 
 

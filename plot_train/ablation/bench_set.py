@@ -33,9 +33,17 @@ class BenchSequence:
     name: str
     frames: list  # list[Frame], K exact
     truth: object  # SequenceTruth
+    world_seed: int = 0
 
     def frame_name(self, t: int) -> str:
         return f"{self.tag}/{self.name}/{t:06d}"
+
+    def noise_seed(self, perception_seed: int) -> int:
+        """The sim backends' seed for this sequence. They key their noise by (seed, sequence name,
+        frame) and every world names its sequences 0000, 0001, ...: with one seed for all worlds,
+        sequence 0000 of every world would get the same noise fields, scale bias and focal error.
+        So each world adds its own seed."""
+        return int(perception_seed) + int(self.world_seed)
 
 
 def _world_key(seed: int, sequences: int, config_dict: dict) -> str:
@@ -83,7 +91,7 @@ def load_bench(cache: Path, seeds, sequences: int, *, frames: int, width: int, h
                             n_objects=n_objects, log=log)
         for name in list_sequences(root):
             fr, gt = load_synthetic_sequence(root, name)
-            out.append(BenchSequence(root=root, tag=f"s{seed}", name=name, frames=fr, truth=gt))
+            out.append(BenchSequence(root=root, tag=f"s{seed}", name=name, frames=fr, truth=gt, world_seed=int(seed)))
     return out
 
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -91,7 +91,7 @@ def run_pass(seqs, preset: str, window: int, variants: list[Variant], *, percept
     se, n_px, t_perc, n_frames = 0.0, 0, 0.0, 0
     t_start = time.perf_counter()
     for s in seqs:
-        perception = sim_perception(s.root, preset, perception_seed)
+        perception = sim_perception(s.root, preset, s.noise_seed(perception_seed))
         poses = np.asarray(s.truth.poses, float)  # cam_t -> cam_0 of the sequence
         for a, b in tile(len(s.frames), window):
             win = Window(sequence=s.name, frames=s.frames[a:b], keyframe=None)
@@ -129,7 +129,7 @@ def baseline_labels(seqs, preset: str, config, *, perception_seed: int = 0) -> V
 
     r = VariantResult("single-frame baseline")
     for s in seqs:
-        perception = sim_perception(s.root, preset, perception_seed)
+        perception = sim_perception(s.root, preset, s.noise_seed(perception_seed))
         for t, f in enumerate(s.frames):
             t0 = time.perf_counter()
             lab = single_frame_baseline(f, perception, config)
@@ -172,7 +172,7 @@ def estimated_intrinsics(preset: str, perception_seed: int = 0):
     def apply(seq, window, wp):
         key = str(seq.root)
         if key not in cache:
-            dep = SimDepth(seq.root, preset, perception_seed)
+            dep = SimDepth(seq.root, preset, seq.noise_seed(perception_seed))
             cache[key] = np.asarray(dep.estimate(seq.frames[0], estimate_intrinsics=True).K, float)
         frames = [dataclasses.replace(f, K=cache[key].copy()) for f in window.frames]
         return dataclasses.replace(window, frames=frames), wp

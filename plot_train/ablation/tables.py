@@ -211,13 +211,10 @@ def table_noise(ctx: Context):
         base = base or row
         p_rmse, p_ate, p3d, pbev = paper.TAB6[name]
 
-        def d(v, b):
-            return "" if v is None or b is None or row is base else f" [{v - b:+.2f}]"
-
         cells = [_pair(row["depth_rmse"], p_rmse), _pair(row["pose_ate"], p_ate, 3)]
         for key, pv in (("AP_3D@0.3", p3d), ("AP_BEV@0.3", pbev)):
             for j, i in enumerate((0, 2)):
-                cells.append(_pair(row[key][i], pv[j]) + d(row[key][i], base[key][i]))
+                cells.append(_pair(row[key][i], pv[j]) + _delta(row[key][i], base[key][i], row is base))
         md_rows.append([name] + cells)
     header = ["Row", "Depth RMSE m", "Pose ATE m", "AP_3D@0.3 Easy", "Hard", "AP_BEV@0.3 Easy", "Hard"]
     notes = ["Rows are the sim presets of plot_train/perception/sim_presets.py (the default models plus the "
@@ -226,6 +223,10 @@ def table_noise(ctx: Context):
              "Paper: one Waymo scene, detector trained on the labels."]
     return _md(header, md_rows), rows, {k: {"depth_rmse": v[0], "pose_ate": v[1], "AP_3D@0.3 E/H": v[2],
                                             "AP_BEV@0.3 E/H": v[3]} for k, v in paper.TAB6.items()}, notes
+
+
+def _delta(v, b, same: bool) -> str:
+    return "" if v is None or b is None or same else f" [{v - b:+.2f}]"
 
 
 def _aoe(row: dict, motion: str = "all", b: str = "all"):

@@ -283,6 +283,27 @@ def sample_depth(depth: np.ndarray, xy: np.ndarray, edge: float = 0.05) -> np.nd
     return out
 
 
+def fill_sparse_depth(depth: np.ndarray, max_px: float = 4.0) -> np.ndarray:
+    """Sparse depth (e.g. projected LiDAR, 0 = none) with each empty pixel given the depth of the
+    nearest filled pixel within ``max_px`` pixels (OpenCV distance transform with labels).
+
+    For sampling depth at sub-pixel track positions only; object clouds keep the real returns.
+    """
+    import cv2
+
+    valid = depth > 0
+    if valid.all() or not valid.any():
+        return depth
+    dist, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
+                                                   labelType=cv2.DIST_LABEL_PIXEL)
+    # label k (1-based) is the k-th zero pixel of the input (a valid depth pixel) in row-major order
+    vals = np.concatenate([[0.0], depth[valid]]).astype(np.float32)
+    out = vals[labels]
+    out[dist > max_px] = 0.0
+    out[valid] = depth[valid]
+    return out
+
+
 def backproject(xy: np.ndarray, z: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Pixels (N,2) (x=u, y=v) with depth z (N,) metres -> camera points (N,3)."""
     x = (xy[:, 0] - K[0, 2]) * z / K[0, 0]

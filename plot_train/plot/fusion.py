@@ -67,14 +67,24 @@ def lift_mask(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, *, erode: int,
     """Mask pixels lifted with depth (camera frame, m), subsampled to ``max_points``, depth-gated."""
     import cv2
 
-    m = mask
+    rows = np.flatnonzero(mask.any(1))
+    if len(rows) == 0:
+        return np.zeros((0, 3))
+    cols = np.flatnonzero(mask.any(0))
+    # work in the mask's box (padded for the erosion): a full-frame erode per mask costs more than the rest
+    pad = max(erode, 0) + 1  # empty pixels around the box: the erosion sees the mask's true edge there
+    r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, mask.shape[0])
+    c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, mask.shape[1])
+    mc, dc = mask[r0:r1, c0:c1], depth[r0:r1, c0:c1]
+    m = mc
     if erode > 0:
-        e = cv2.erode(mask.astype(np.uint8), np.ones((2 * erode + 1,) * 2, np.uint8)).astype(bool)
+        e = cv2.erode(mc.astype(np.uint8), np.ones((2 * erode + 1,) * 2, np.uint8)).astype(bool)
         if e.sum() >= 10:
             m = e
-    v, u = np.nonzero(m & (depth > 0) & np.isfinite(depth))
+    v, u = np.nonzero(m & (dc > 0) & np.isfinite(dc))
     if len(u) == 0:
         return np.zeros((0, 3))
+    v, u = v + r0, u + c0
     if len(u) > max_points:
         pick = rng.choice(len(u), max_points, replace=False)
         v, u = v[pick], u[pick]

@@ -44,6 +44,8 @@ from plot_train.plot.motion import (
     yaw_world_to_camera,
 )
 
+SPARSE_DEPTH_FRACTION = 0.3  # depth valid on fewer pixels than this is sparse (projected LiDAR)
+
 
 @dataclass
 class WindowPerception:
@@ -163,10 +165,16 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
     if T == 1:
         log.append("one-frame window: no camera motion, no temporal association (single-frame boxes)")
 
+    # ---- sparse depth (LiDAR): tracks sample the nearest return within a few pixels
+    track_depths = wp.depths
+    if (wp.depths > 0).mean() < SPARSE_DEPTH_FRACTION:
+        track_depths = np.stack([G.fill_sparse_depth(d) for d in wp.depths])
+        log.append("sparse depth: track points take the nearest depth within 4 px")
+
     # ---- camera motion (Eq. 4)
     g = wp.grounding
     bg = g.background
-    cm = estimate_camera_motion(g.tracks.tracks[:, bg], g.tracks.visibility[:, bg], wp.depths, K,
+    cm = estimate_camera_motion(g.tracks.tracks[:, bg], g.tracks.visibility[:, bg], track_depths, K,
                                 visibility_threshold=config.visibility_threshold,
                                 max_depth=config.background_max_depth, with_scale=config.with_scale,
                                 threshold=config.camera_ransac_threshold,
@@ -206,7 +214,7 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
         masks_at = {t: wp.instances[t].masks[k] for t, k in tr.observations.items()}
         qidx = np.concatenate([g.object_queries.get((t, k), np.zeros(0, np.int64))
                                for t, k in tr.observations.items()]).astype(np.int64)
-        op = object_points(qidx, g.tracks.tracks, g.tracks.visibility, wp.depths, K, masks_at)
+        op = object_points(qidx, g.tracks.tracks, g.tracks.visibility, track_depths, K, masks_at)
         fpts = {t: lift_mask(m, wp.depths[t], K, erode=config.fusion_mask_erode,
                              max_points=config.fusion_points_per_frame, depth_gate=config.depth_gate, rng=rng)
                 for t, m in masks_at.items()}

@@ -90,3 +90,33 @@ def test_help_is_cheap():
     r = subprocess.run([sys.executable, "-m", "plot_train.cli", "label", "--help"], capture_output=True, text=True,
                        cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == 0 and "--shard" in r.stdout
+
+
+def test_clean_synthetic_world_ate_and_box_match(world):
+    """Against the synthetic world's own ground truth (clean sim preset): ATE and BEV matches."""
+    from plot_train.data.synthetic.loader import load_truth, sequence_windows
+    from plot_train.geometry.iou import iou_bev
+    from plot_train.perception.sim import sim_perception
+    from plot_train.plot.pipeline import label_window
+
+    truth = load_truth(world, "0000")
+    p = sim_perception(world, "clean", 0)
+    hits = total = 0
+    for w in sequence_windows(world, "0000", 12):
+        lab = label_window(w, p)
+        P = truth.poses[w.frame_ids]
+        rel = np.linalg.inv(P[0]) @ P
+        assert np.linalg.norm(lab.cam_to_ref[:, :3, 3] - rel[:, :3, 3], axis=1).max() < 0.05
+        for i, f in enumerate(w.frame_ids):
+            gt = [o for _, o in truth.labels.get(f, []) if o.type == "Car" and o.bbox[3] - o.bbox[1] > 25
+                  and o.occluded <= 1 and o.truncated < 0.3]
+            pr = [o for o in lab.objects[i] if o.type == "Car"]
+            if not gt:
+                continue
+            total += len(gt)
+            if pr:
+                g7 = np.array([[*o.location, *o.dims, o.ry] for o in gt])
+                p7 = np.array([[*o.location, *o.dims, o.ry] for o in pr])
+                hits += int((iou_bev(g7, p7).max(1) >= 0.3).sum())
+    print(f"clean synthetic world: {hits}/{total} unoccluded cars matched at BEV IoU 0.3")
+    assert total >= 3 and hits / total >= 0.7
