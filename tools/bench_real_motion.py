@@ -1,35 +1,39 @@
 """PLOT's camera motion on the real KITTI raw clip against a LiDAR ICP reference; prints markdown tables.
 
-The camera-motion stage exactly as the labeler runs it (``plot_train.plot.pipeline.run_perception``
-then ``plot_train.plot.camera_motion.estimate_camera_motion`` with the PlotConfig values that
-``label_from_perception`` passes): background queries sampled outside the object masks (dilated by
-``background_margin``), tracked through the window with the OpenCV DIS ``FlowTracker``, lifted with
-the ``lidar`` depth backend (Velodyne scans projected into camera 2), Umeyama inside RANSAC per frame
-against the window's first frame. 20-frame windows (the paper's); windows are chained into one
-trajectory the way ``plot-train label`` does it (one extra 2-frame background registration from a
-window's first frame to the previous window's last frame, ``plot_train.plot.command._link``) and are
-also scored one by one against the reference re-expressed in each window's first camera.
+What runs (``--variants``):
+    * ``labeler``: exactly what ``plot-train label --layout kitti-raw --backend flow [--boxes DIR]``
+      computes: ``plot_train.plot.pipeline.run_perception`` (background queries sampled outside the
+      object masks dilated by ``background_margin``, tracked through the window by the OpenCV DIS
+      ``FlowTracker``; ``lidar`` depth = Velodyne scans projected into camera 2), then
+      ``label_from_perception`` (its camera-motion stage: the tracks lifted with the depth, Umeyama in
+      RANSAC per frame against the window's first frame), windows of ``PlotConfig.window`` (20, the
+      paper's) chained by ``plot_train.plot.command._link`` (one 2-frame background registration from
+      a window's first frame to the previous window's last; a failed link chains with the identity);
+    * ``stage:R`` (diagnosis): ``estimate_camera_motion`` called directly with the PlotConfig values
+      the labeler passes, on the raw LiDAR depth (R = 0) or on depth where every empty pixel takes the
+      nearest LiDAR depth within R px unless the depths around it disagree by more than ``--fill-edge``
+      (:func:`fill_depth_nearest`), the links likewise.
+Runs (``--runs``): ``none`` (no segmenter: background = the whole image, vehicles included),
+``boxes`` (the ``boxes`` segmenter fed with the 2D boxes of the Velodyne vehicle clusters,
+``write_lidar_boxes``, masks refined with the LiDAR depth), ``boxes+wholebox`` (diagnosis: the same
+boxes with whole-box masks, so background queries avoid the whole boxes).
 
 Reference: Open3D point-to-plane ICP between consecutive Velodyne scans with the vehicle clusters
-removed (``lidar_reference_trajectory(seq, remove_vehicles=True)``), converted to camera-2 poses.
-Errors: ``trajectory_errors`` (ATE after a rigid alignment, mean per-frame relative translation /
-rotation error). Runs:
-    * ``none``: no segmenter, the background is the whole image (moving vehicles included);
-    * ``boxes``: the ``boxes`` segmenter fed with the 2D boxes of the Velodyne vehicle clusters
-      (``write_lidar_boxes``), masks refined with the LiDAR depth.
-``--depth-fill R`` (diagnosis, not what the labeler does today): the camera-motion stage gets depth
-maps in which every empty pixel takes the depth of the nearest LiDAR pixel within R px, unless the
-LiDAR depths around it disagree by more than ``--fill-edge`` (relative; a depth edge). It shows what
-nearest-valid-depth sampling inside ``plot_train/plot/camera_motion.lift_tracks`` would give (the
-LiDAR covers 3.5 % of the pixels, so almost no tracked pixel has depth of its own).
+removed (``lidar_reference_trajectory(seq, remove_vehicles=True)``), as camera-2 poses. Errors:
+``trajectory_errors`` (ATE after an SE(3) alignment, mean per-frame relative translation / rotation
+error) plus ``position_rmse`` (ATE with no alignment: a near-straight trajectory that runs backwards
+can be rotated onto the reference by the SE(3) alignment), chained over the clip and per window
+against the reference re-expressed in each window's first camera.
 
     .venv/bin/python tools/bench_real_motion.py ../shared/data/kitti_raw_clip
-    .venv/bin/python tools/bench_real_motion.py ../shared/data/kitti_raw_clip --depth-fill 0 3 --frames 40
+    .venv/bin/python tools/bench_real_motion.py ../shared/data/kitti_raw_clip --runs none boxes boxes+wholebox \\
+        --variants labeler stage:0 stage:2 stage:3 stage:5
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -92,7 +96,7 @@ class MotionRun:
     k = 0 or a failed link: identity used); ``poses`` (T, 4, 4) cam_t -> cam_0 of the chained
     sequence; ``bg_visible[k]`` (T_k,) fraction of the window's background tracks visible
     (forward-backward consistent) per frame; ``bg_with_depth[k]`` (T_k,) fraction of the visible ones
-    whose pixel has usable depth. Seconds are wall-clock, per frame of the sequence.
+    whose pixel has a depth of its own in the raw depth map (``lift_tracks`` on the LiDAR depth). Seconds are wall-clock, per frame of the sequence.
     """
 
     name: str
@@ -111,12 +115,15 @@ class MotionRun:
 
 @dataclass
 class Perceived:
-    """Perception of every window of a sequence (``run_perception`` outputs) and of the 2-frame links
-    between consecutive windows (``links[k]`` for window k > 0, None for k = 0). Seconds wall-clock."""
+    """Perception of every window of a sequence (``run_perception`` outputs, with the decoded
+    Windows), the perception bundle, and the perception of the 2-frame link windows (previous
+    window's last frame, this window's first; None for window 0). Seconds wall-clock."""
 
-    windows: list[tuple[int, int]]
+    spans: list[tuple[int, int]]
+    windows: list
     perceptions: list
     links: list
+    perception: object
     K: np.ndarray
     seconds_perception: float
     seconds_links: float
@@ -128,7 +135,7 @@ def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = T
     Mirrors ``plot-train label``: ``window_spans(len(seq), size, min_last=min(5, size))`` windows and
     ``run_perception`` per window; with ``chain``, also the perception of the 2-frame window
     (previous window's last frame, this window's first) that ``plot_train.plot.command._link``
-    registers (object_points=1).
+    registers (object_points=1), for the "stage" mode of :func:`camera_motion`.
     """
     from plot_train.data.frames import Window
     from plot_train.data.loaders.windows import window_spans
@@ -136,7 +143,7 @@ def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = T
 
     size = int(window or cfg.window)
     spans = window_spans(len(seq), size, min_last=min(5, size))
-    wps, links = [], []
+    wins, wps, links = [], [], []
     t_perc = t_link = 0.0
     prev_last = None
     K = None
@@ -146,6 +153,7 @@ def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = T
         t0 = time.perf_counter()
         wps.append(run_perception(win, perception, cfg))
         t_perc += time.perf_counter() - t0
+        wins.append(win)
         if chain and prev_last is not None:
             t0 = time.perf_counter()
             links.append(run_perception(Window(seq.name, [prev_last, win.frames[0]]), perception,
@@ -154,11 +162,12 @@ def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = T
         else:
             links.append(None)
         prev_last = win.frames[-1]
-    return Perceived(spans, wps, links, K, t_perc, t_link)
+    return Perceived(spans, wins, wps, links, perception, K, t_perc, t_link)
 
 
 def _camera_motion(wp, K, cfg, depth_fill: float, fill_edge: float, visibility_threshold=None):
-    """The labeler's camera-motion call on precomputed perception (optionally with filled depth)."""
+    """``estimate_camera_motion`` on precomputed perception with the PlotConfig values the labeler
+    passes, on the raw depth or on depth filled by :func:`fill_depth_nearest` (``depth_fill`` px)."""
     from plot_train.plot.camera_motion import estimate_camera_motion
 
     g = wp.grounding
@@ -171,48 +180,80 @@ def _camera_motion(wp, K, cfg, depth_fill: float, fill_edge: float, visibility_t
         visibility_threshold=cfg.visibility_threshold if visibility_threshold is None else visibility_threshold,
         max_depth=cfg.background_max_depth, with_scale=cfg.with_scale, threshold=cfg.camera_ransac_threshold,
         iterations=cfg.camera_ransac_iterations, min_common=cfg.camera_min_common, seed=cfg.seed)
-    return cm, depths
+    return cm
 
 
-def camera_motion(perceived: Perceived, cfg, *, name: str, depth_fill: float = 0.0, fill_edge: float = 0.1
-                  ) -> MotionRun:
-    """PLOT's camera motion (``estimate_camera_motion`` with the PlotConfig values the labeler passes)
-    on each perceived window, chained through the link registrations (visibility threshold 0, as
-    ``plot_train.plot.command._link``; a failed link chains with the identity, logged)."""
+_HELD = re.compile(r"frame (\d+) could not be registered")
+
+
+def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler", depth_fill: float = 0.0,
+                  fill_edge: float = 0.1) -> MotionRun:
+    """Camera motion of each perceived window, chained into one trajectory.
+
+    ``mode="labeler"``: exactly what ``plot-train label`` computes: ``label_from_perception`` (its
+    camera-motion stage, with whatever depth handling the labeler has) and, between windows,
+    ``plot_train.plot.command._link`` (a failed link chains with the identity, as the command does).
+    ``mode="stage"`` (diagnosis): ``estimate_camera_motion`` called directly on the raw LiDAR depth,
+    or on depth filled by :func:`fill_depth_nearest` with ``depth_fill`` px, the links likewise.
+    """
     from plot_train.plot.camera_motion import lift_tracks
 
+    if mode not in ("labeler", "stage"):
+        raise ValueError(f"mode must be 'labeler' or 'stage', got {mode!r}")
     K = perceived.K
-    out = MotionRun(name, perceived.windows, [], [], np.zeros((0, 4, 4)), [], [], [], [], [])
+    out = MotionRun(name, perceived.spans, [], [], np.zeros((0, 4, 4)), [], [], [], [], [])
     poses: list[np.ndarray] = []
-    t_cm = 0.0
+    t_cm = t_geo = 0.0
     for k, wp in enumerate(perceived.perceptions):
+        win = perceived.windows[k]
+        T = len(win.frames)
         t0 = time.perf_counter()
-        cm, depths = _camera_motion(wp, K, cfg, depth_fill, fill_edge)
         link = None
-        if perceived.links[k] is not None:
-            lcm, _ = _camera_motion(perceived.links[k], K, cfg, depth_fill, fill_edge, visibility_threshold=0.0)
-            link = lcm.cam_to_ref[1] if lcm.ok[1] else None
-            if link is None:
-                out.log.append(f"window {k}: link to window {k - 1} failed; identity used")
-        t_cm += time.perf_counter() - t0
+        if mode == "labeler":
+            from plot_train.plot.command import _link
+            from plot_train.plot.pipeline import label_from_perception
+
+            labels = label_from_perception(win, wp, cfg)
+            cam = labels.cam_to_ref
+            held = {int(m.group(1)) for line in labels.log for m in [_HELD.search(line)] if m}
+            methods = ["reference"] + ["held" if t in held else "registered" for t in range(1, T)]
+            n_pts = np.full(T, np.nan)
+            log = labels.log[1:]
+            t_cm += float(labels.stats.get("seconds_camera_motion", 0.0))
+            if k > 0:
+                link = _link(perceived.windows[k - 1].frames[-1], win.frames[0], perceived.perception, cfg)
+        else:
+            cm = _camera_motion(wp, K, cfg, depth_fill, fill_edge)
+            cam, methods, n_pts, log = cm.cam_to_ref, list(cm.method), cm.n_points, cm.log
+            if perceived.links[k] is not None:
+                lcm = _camera_motion(perceived.links[k], K, cfg, depth_fill, fill_edge, visibility_threshold=0.0)
+                link = lcm.cam_to_ref[1] if lcm.ok[1] else None
+        t_geo += time.perf_counter() - t0
+        if k > 0 and link is None:
+            out.log.append(f"window {k}: link to window {k - 1} failed; identity used")
         g = wp.grounding
         vis = g.tracks.visibility[:, g.background]
-        _, z = lift_tracks(g.tracks.tracks[:, g.background], vis, depths, K)
-        out.cam_to_ref.append(cm.cam_to_ref)
+        _, z = lift_tracks(g.tracks.tracks[:, g.background], vis, wp.depths, K)
+        out.cam_to_ref.append(cam)
         out.links.append(link)
-        out.n_points.append(cm.n_points)
-        out.methods.append(list(cm.method))
+        out.n_points.append(n_pts)
+        out.methods.append(methods)
         out.n_background.append(int(len(g.background)))
-        out.bg_visible.append(vis.mean(1) if vis.size else np.zeros(len(cm.method)))
+        out.bg_visible.append(vis.mean(1) if vis.size else np.zeros(T))
         out.bg_with_depth.append((z > 0).sum(1) / np.maximum(vis.sum(1), 1))
-        out.log.extend(f"window {k}: {line}" for line in cm.log)
+        out.log.extend(f"window {k}: {line}" for line in log)
         base = (poses[-1] @ (link if link is not None else np.eye(4))) if poses else np.eye(4)
-        poses.extend(base @ c for c in cm.cam_to_ref)
+        poses.extend(base @ c for c in cam)
     out.poses = np.stack(poses)
     n = len(out.poses)
     out.seconds = {"perception_per_frame": perceived.seconds_perception / n,
-                   "link_perception_per_frame": perceived.seconds_links / n, "camera_motion_per_frame": t_cm / n}
-    out.seconds["total_per_frame"] = sum(out.seconds.values())
+                   "geometry_and_links_per_frame": t_geo / n}
+    if mode == "labeler":
+        out.seconds["camera_motion_stage_per_frame"] = t_cm / n
+    else:
+        out.seconds["link_perception_per_frame"] = perceived.seconds_links / n
+    out.seconds["total_per_frame"] = (perceived.seconds_perception + t_geo
+                                      + (0.0 if mode == "labeler" else perceived.seconds_links)) / n
     return out
 
 
@@ -252,7 +293,7 @@ def evaluate(run: MotionRun, ref_poses: np.ndarray) -> dict:
         "travel_est_m": float(run.poses[-1][2, 3]),
         "travel_ref_m": float(ref_poses[-1][2, 3]),
         "registered_fraction": float(registered.mean()),
-        "median_inliers": float(np.median(inl)) if inl.size else 0.0,
+        "median_inliers": float(np.nanmedian(inl)) if inl.size and np.isfinite(inl).any() else float("nan"),
         "bg_with_depth": float(np.mean(np.concatenate(run.bg_with_depth))),
     }
 
@@ -306,13 +347,32 @@ RUN_LABELS = {"none": "`--segmenter none`", "boxes": "`--segmenter boxes`",
               "boxes+wholebox": "`--segmenter boxes`, background outside whole boxes*"}
 
 
-def _fmt_row(name, fill, ev, run):
+def parse_variant(text: str) -> tuple[str, float]:
+    """``labeler`` -> ("labeler", 0); ``stage:R`` -> ("stage", R px of depth fill, 0 = raw depth)."""
+    if text == "labeler":
+        return "labeler", 0.0
+    if text.startswith("stage:"):
+        try:
+            return "stage", float(text.split(":", 1)[1])
+        except ValueError:
+            pass
+    raise argparse.ArgumentTypeError(f"variant {text!r}: expected 'labeler' or 'stage:R' (R px, 0 = raw depth)")
+
+
+def _variant_label(mode: str, fill: float) -> str:
+    if mode == "labeler":
+        return "labeler as it is"
+    return "stage, raw LiDAR depth*" if fill <= 0 else f"stage, nearest depth <= {fill:g} px*"
+
+
+def _fmt_row(name, mode, fill, ev, run):
     c, w = ev["chained"], ev["window_mean"]
-    fill_s = "0 (as labeler)" if fill <= 0 else f"{fill:g}*"
-    return (f"| {RUN_LABELS[name]} | {fill_s} | {c['ate_m']:.3f} | {c['ate0_m']:.3f} | {c['rte_m']:.3f} | "
-            f"{c['rre_deg']:.3f} | {w['ate_m']:.3f} | {w['ate0_m']:.3f} | {w['rte_m']:.3f} | {w['rre_deg']:.3f} | "
-            f"{ev['travel_est_m']:+.2f} / {ev['travel_ref_m']:+.2f} | {ev['registered_fraction']:.2f} | "
-            f"{ev['median_inliers']:.0f} | {ev['bg_with_depth']:.3f} | {run.seconds['total_per_frame']:.2f} |")
+    inl = "-" if not np.isfinite(ev["median_inliers"]) else f"{ev['median_inliers']:.0f}"
+    return (f"| {RUN_LABELS[name]} | {_variant_label(mode, fill)} | {c['ate_m']:.3f} | {c['ate0_m']:.3f} | "
+            f"{c['rte_m']:.3f} | {c['rre_deg']:.3f} | {w['ate_m']:.3f} | {w['ate0_m']:.3f} | {w['rte_m']:.3f} | "
+            f"{w['rre_deg']:.3f} | {ev['travel_est_m']:+.2f} / {ev['travel_ref_m']:+.2f} | "
+            f"{ev['registered_fraction']:.2f} | {inl} | {ev['bg_with_depth']:.3f} | "
+            f"{run.seconds['total_per_frame']:.2f} |")
 
 
 def main() -> int:
@@ -322,9 +382,11 @@ def main() -> int:
     ap.add_argument("--window", type=int, default=None, help="frames per window (default PlotConfig.window, 20)")
     ap.add_argument("--runs", nargs="+", default=["none", "boxes"], choices=list(RUN_LABELS),
                     help="boxes+wholebox: diagnosis, background sampled outside the whole boxes")
-    ap.add_argument("--depth-fill", nargs="+", type=float, default=[0.0],
-                    help="radii (px) of the nearest-LiDAR-depth fill given to camera motion; 0 = as the labeler")
+    ap.add_argument("--variants", nargs="+", type=parse_variant, default=[("labeler", 0.0)],
+                    help="labeler (what plot-train label computes) and/or stage:R (diagnosis: the camera-motion "
+                         "function on LiDAR depth filled to R px, 0 = raw)")
     ap.add_argument("--fill-edge", type=float, default=0.1, help="relative depth spread that blocks the fill")
+    ap.add_argument("--seed", type=int, default=0, help="PlotConfig.seed (query sampling, RANSAC)")
     ap.add_argument("--threads", type=int, default=1, help="cv2.setNumThreads (default 1)")
     args = ap.parse_args()
 
@@ -335,7 +397,7 @@ def main() -> int:
 
     cv2.setNumThreads(args.threads)
     seq = load_clip(args.clip, args.frames)
-    cfg = PlotConfig()
+    cfg = PlotConfig(seed=args.seed)
     t0 = time.perf_counter()
     ref = lidar_reference_trajectory(seq, remove_vehicles=True)
     t_ref = (time.perf_counter() - t0) / len(seq)
@@ -346,28 +408,27 @@ def main() -> int:
         for name in args.runs:
             # each run has its own FlowTracker, so every run's seconds include its own flow
             perceived = perceive(seq, bundles[name], cfg, window=args.window)
-            for fill in args.depth_fill:
-                run = camera_motion(perceived, cfg, name=name, depth_fill=fill, fill_edge=args.fill_edge)
+            for mode, fill in args.variants:
+                run = camera_motion(perceived, cfg, name=name, mode=mode, depth_fill=fill, fill_edge=args.fill_edge)
                 ev = evaluate(run, ref["poses"])
-                rows.append(_fmt_row(name, fill, ev, run))
-                runs.append((name, fill, run, ev))
+                rows.append(_fmt_row(name, mode, fill, ev, run))
+                runs.append((name, mode, fill, run, ev))
     print(f"\nPLOT camera motion vs LiDAR point-to-plane ICP (vehicles removed) on {seq.name}, {len(seq)} frames, "
-          f"windows {runs[0][2].windows}; DIS flow tracker, LiDAR depth, PlotConfig defaults\n")
-    print("| run | depth fill (px) | ATE (m) | ATE unaligned (m) | RTE (m/frame) | RRE (deg/frame) | "
+          f"windows {runs[0][3].windows}; DIS flow tracker, LiDAR depth, PlotConfig defaults, seed {args.seed}\n")
+    print("| run | camera motion | ATE (m) | ATE unaligned (m) | RTE (m/frame) | RRE (deg/frame) | "
           "per-window ATE | per-window ATE unaligned | per-window RTE | per-window RRE | forward travel est / ref (m) "
-          "| frames registered | median inliers | visible bg tracks with depth | s/frame |")
+          "| frames registered | median inliers | visible bg tracks with a LiDAR sample | s/frame |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(r)
-    print("\n`*` = diagnosis, not what the labeler does today (see the module docstring).")
+    print("\n`*` = diagnosis, not what the labeler does (see the module docstring).")
     print(f"\nreference: {t_ref:.2f} s/frame (ground RANSAC + DBSCAN clusters + ICP); vehicle boxes per frame: "
           f"median {np.median([len(b) for b in ref['boxes']]):.0f}; mean ICP fitness {np.mean(ref['fitness']):.3f}")
-    for name, fill, run, ev in runs:
+    for name, mode, fill, run, ev in runs:
         vis = np.concatenate(run.bg_visible)
-        print(f"\n{name}, fill {fill:g}: background queries per window {run.n_background}; visible fraction "
-              f"per frame: median {np.median(vis):.3f}; methods {[sorted(set(m)) for m in run.methods]}; "
-              f"links {['ok' if x is not None else '-' for x in run.links]}; s/frame "
-              + ", ".join(f"{k} {v:.3f}" for k, v in run.seconds.items()))
+        print(f"\n{name}, {_variant_label(mode, fill)}: background queries per window {run.n_background}; visible "
+              f"fraction per frame: median {np.median(vis):.3f}; links {['ok' if x is not None else '-' for x in run.links]}"
+              "; s/frame " + ", ".join(f"{k} {v:.3f}" for k, v in run.seconds.items()))
         print("  per-window errors: " + "; ".join(
             f"ATE {p['ate_m']:.3f} / unaligned {p['ate0_m']:.3f} / RTE {p['rte_m']:.3f} / RRE {p['rre_deg']:.3f}"
             for p in ev["per_window"]))

@@ -363,7 +363,7 @@ def run_table(name: str, ctx: Context) -> dict:
             f"{w.n_objects} objects, sim perception preset {ctx.config.preset if name != 'noise' else 'per row'}), windows of {ctx.config.window} frames"
             f"{' (QUICK settings)' if ctx.config.quick else ''}.", "",
             f"Command: `{ctx.command}` ({date}, {seconds:.0f} s)", ""]
-    text = "\n".join(head) + md + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    text = "\n".join(head) + "\n" + md + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     doc = {"table": name, "paper_source": TABLES[name], "quick": ctx.config.quick, "command": ctx.command,
            "date": date, "seconds": round(seconds, 2), "config": ctx.config.to_dict(),
            "validation": {"frames": len(names), "sequences": [f"{s.tag}/{s.name}" for s in seqs],

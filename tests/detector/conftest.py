@@ -16,9 +16,10 @@ REAL_KITTI = Path(__file__).resolve().parents[3] / "shared" / "data" / "kitti_ob
 if not REAL_KITTI.is_dir():
     REAL_KITTI = Path("/work/shared/data/kitti_object_tiny/training")
 
-# A KITTI-like camera for a 256 x 96 image (f scaled from KITTI's 721 px at 1242 px width).
+# A 256 x 96 camera with a longer lens than KITTI's (f 300 px), so that cars 6-18 m away stand
+# 25-80 px tall: above KITTI's 25 px Moderate / training height limit.
 SYN_W, SYN_H = 256, 96
-SYN_P2 = np.array([[150.0, 0.0, 127.5, 9.0], [0.0, 150.0, 45.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
+SYN_P2 = np.array([[300.0, 0.0, 127.5, 18.0], [0.0, 300.0, 40.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
 
 
 def _corners(loc, dims, ry):
@@ -55,8 +56,8 @@ def write_synthetic_kitti(root: Path, n_frames: int, seed: int) -> Path:
         n = int(rng.integers(2, 4))
         xs = rng.permutation(np.linspace(-7, 7, 5))[:n]
         for i in range(n):
-            z = float(rng.uniform(8, 30))
-            loc = np.array([xs[i] * z / 20, 1.65, z])
+            z = float(rng.uniform(6, 18))
+            loc = np.array([xs[i] * z / 25, 1.65, z])
             dims = np.array([1.5, 1.6, 3.9]) * rng.uniform(0.9, 1.1, 3)
             ry = float(rng.uniform(-np.pi, np.pi))
             objs.append((loc, dims, ry))

@@ -10,8 +10,10 @@ Error measure: ``position_rmse`` (the camera positions' RMSE with no alignment; 
 start at the identity). The SE(3)-aligned ATE of ``trajectory_errors`` is not used for the
 pass/fail decision: on a near-straight drive its alignment may rotate a trajectory that runs
 backwards by 180 degrees onto the reference (it does on this clip: see docs/bench/real_motion.md).
-Bounds: boxes run <= 1.0 m (a quarter of the 3.9 m travel; 0.44 m measured with the fix), and
-the none run at least 3x worse (10x measured). Figures and the analysis: docs/bench/real_motion.md.
+Bounds: boxes run < 1.0 m (a quarter of the 3.9 m travel; 0.44-0.50 m measured over seeds 0-3
+with whole-box background), the none run at least 3x worse (4.4 m measured: it runs backwards),
+forward travel within 30 % of the reference (+10-15 % measured), RTE under half the none run's.
+Figures and the analysis: docs/bench/real_motion.md.
 """
 
 from __future__ import annotations
@@ -102,39 +104,54 @@ def clip(tmp_path_factory):
     names = ("none", "boxes", "boxes+wholebox")
     bundles = brm.build_perceptions(seq, boxes, names=names, share_tracker=True)
     perceived = {n: brm.perceive(seq, bundles[n], cfg, chain=False) for n in names}
-    return {"ref": ref["poses"], "cfg": cfg, "perceived": perceived}
+    return {"ref": ref["poses"], "cfg": cfg, "perceived": perceived, "errors": {}}
 
 
-def _errors(clip, name, **kw):
-    run = brm.camera_motion(clip["perceived"][name], clip["cfg"], name=name, **kw)
-    return brm.evaluate(run, clip["ref"])
+def _errors(clip, name, mode="labeler", **kw):
+    key = (name, mode, tuple(sorted(kw.items())))
+    if key not in clip["errors"]:
+        run = brm.camera_motion(clip["perceived"][name], clip["cfg"], name=name, mode=mode, **kw)
+        clip["errors"][key] = brm.evaluate(run, clip["ref"])
+    return clip["errors"][key]
+
+
+def _check_follows(none, boxes):
+    assert boxes["registered_fraction"] == 1.0
+    assert boxes["chained"]["ate0_m"] < ATE_BOUND_M, boxes["chained"]
+    assert none["chained"]["ate0_m"] > RATIO * boxes["chained"]["ate0_m"], (none["chained"], boxes["chained"])
+    # it follows the reference forwards (3.9 m), not just somewhere near it
+    assert boxes["travel_est_m"] == pytest.approx(boxes["travel_ref_m"], rel=0.3)
+    assert boxes["chained"]["rte_m"] < 0.5 * none["chained"]["rte_m"]
 
 
 @pytest.mark.realdata
 @pytest.mark.xfail(strict=False, reason=(
-    "the labeler as it is registers no frame on LiDAR depth (about 4 % of the tracked background pixels "
-    "carry a LiDAR sample) and samples background inside the depth-refined boxes' leftovers (vehicles); "
-    "needs nearest-valid-depth lifting and whole-box background exclusion in plot_train/plot "
-    "(docs/bench/real_motion.md, 'What would fix it')"))
+    "the labeler samples background queries outside the depth-refined masks only: the rest of each box "
+    "(windows, the truck's grazing side, the mask margins) stays background, 55 % of the lifted background "
+    "points lie on vehicles and the camera motion runs backwards with them; needs whole-box background "
+    "exclusion in plot_train/plot/grounding.py (docs/bench/real_motion.md, 'What would fix it')"))
 def test_labeler_boxes_run_follows_lidar_odometry(clip):
     """Issue 10: with the box masks the camera motion follows the LiDAR odometry; registered on
-    everything (--segmenter none) it does not. The labeler's camera-motion stage exactly as it is."""
-    none, boxes = _errors(clip, "none"), _errors(clip, "boxes")
-    assert boxes["registered_fraction"] == 1.0
-    assert boxes["chained"]["ate0_m"] < ATE_BOUND_M
-    assert none["chained"]["ate0_m"] > RATIO * boxes["chained"]["ate0_m"]
+    everything (--segmenter none) it does not. The labeler's camera motion exactly as it is
+    (``label_from_perception``)."""
+    _check_follows(_errors(clip, "none"), _errors(clip, "boxes"))
 
 
 @pytest.mark.realdata
-def test_boxes_run_follows_lidar_odometry_with_the_proposed_fix(clip):
-    """The same claim with the two changes docs/bench/real_motion.md proposes, emulated outside
-    plot_train/plot: LiDAR depth at a tracked pixel from the nearest sample within 3 px (not across a
-    depth edge), and background sampled outside the whole boxes. Both runs get the same depth."""
-    none = _errors(clip, "none", depth_fill=3.0)
-    boxes = _errors(clip, "boxes+wholebox", depth_fill=3.0)
-    assert boxes["registered_fraction"] == 1.0
-    assert boxes["chained"]["ate0_m"] < ATE_BOUND_M, boxes
-    assert none["chained"]["ate0_m"] > RATIO * boxes["chained"]["ate0_m"], (none, boxes)
-    # it follows the reference forwards (3.9 m), not just somewhere near it
-    assert boxes["travel_est_m"] == pytest.approx(boxes["travel_ref_m"], rel=0.3)
-    assert boxes["chained"]["rte_m"] < 0.5 * none["chained"]["rte_m"]
+def test_boxes_run_follows_lidar_odometry_with_whole_box_background(clip):
+    """The same claim with the one change docs/bench/real_motion.md proposes, emulated outside
+    plot_train/plot: background queries sampled outside the whole boxes (masks replaced by their
+    boxes), the rest of the labeler as it is (its own sparse-depth handling included)."""
+    _check_follows(_errors(clip, "none"), _errors(clip, "boxes+wholebox"))
+
+
+@pytest.mark.realdata
+def test_camera_motion_stage_needs_depth_search_on_lidar(clip):
+    """The camera-motion function on raw projected LiDAR (3.5 % of the pixels) registers almost no
+    frame; with the nearest LiDAR depth within 3 px (not across depth edges, ``fill_depth_nearest``)
+    and whole-box background it follows the reference as above. Guards the depth handling the
+    labeler needs on sparse depth, independently of how the labeler implements it."""
+    raw = _errors(clip, "boxes+wholebox", mode="stage", depth_fill=0.0)
+    assert raw["registered_fraction"] < 0.2
+    _check_follows(_errors(clip, "none", mode="stage", depth_fill=3.0),
+                   _errors(clip, "boxes+wholebox", mode="stage", depth_fill=3.0))
