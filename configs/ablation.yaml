@@ -22,3 +22,10 @@ quick:                          # --quick: merged over the keys above
   window: 10
   frames_windows: [1, 3, 10]
   timing: {objects: [10, 20], frames: 10}
+  standalone: {sequences: 4, frames: 21, max_epochs: 2}
+standalone:                     # Tab. 5 top: raw labels vs trained detector (plot_train.train.experiment)
+  seed: 606
+  sequences: 12                 # val = 3 whole sequences (val_fraction 0.25)
+  frames: 42                    # keyframes at 10, 20, 30
+  config: configs/monodetr_small.yaml
+  max_epochs: 15

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
             return 2
     names = list(args.table)
     if "all" in names:
-        names = [n for n in TABLE_NAMES if n != "standalone"]
+        names = [n for n in TABLE_NAMES if n != "standalone"]  # standalone trains a detector: ask for it
     out = Path(args.out)
     ctx = Context(config=cfg, out=out, worlds=Path(args.worlds) if args.worlds else out / "worlds",
                   command=command_line(), log=lambda s: print(s, flush=True))

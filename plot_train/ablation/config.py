@@ -37,6 +37,17 @@ class TimingSpec:
 
 
 @dataclass(frozen=True)
+class StandaloneSpec:
+    """Tab. 5 (top): a world of its own with train and val sequences, and the detector config."""
+
+    seed: int = 606
+    sequences: int = 12
+    frames: int = 42
+    config: str = "configs/monodetr_small.yaml"
+    max_epochs: int = 15
+
+
+@dataclass(frozen=True)
 class AblationConfig:
     """Everything a table needs besides its own rows (see configs/ablation.yaml)."""
 
@@ -48,6 +59,7 @@ class AblationConfig:
     classes: tuple[str, ...] = ("Car", "Pedestrian")
     focal_errors: tuple[float, ...] = (0.0, 0.05, 0.10)
     timing: TimingSpec = field(default_factory=TimingSpec)
+    standalone: StandaloneSpec = field(default_factory=StandaloneSpec)
     quick: bool = False
 
     def to_dict(self) -> dict[str, Any]:
@@ -88,8 +100,9 @@ def config_from_dict(data: dict | None, *, quick: bool = False, source: str = "a
         raise ValueError(f"{source}: unknown key(s) {unknown}; known: {sorted(known)}")
     world = _section(WorldSpec, data.pop("world", None), f"{source}: world")
     timing = _section(TimingSpec, data.pop("timing", None), f"{source}: timing")
+    standalone = _section(StandaloneSpec, data.pop("standalone", None), f"{source}: standalone")
     values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
-    cfg = AblationConfig(world=world, timing=timing, quick=quick, **values)
+    cfg = AblationConfig(world=world, timing=timing, standalone=standalone, quick=quick, **values)
     validate(cfg, source)
     return cfg
 
@@ -112,6 +125,8 @@ def validate(cfg: AblationConfig, source: str) -> None:
 
     if cfg.preset not in PRESETS:
         raise ValueError(f"{source}: preset {cfg.preset!r} is not a sim preset; known: {sorted(PRESETS)}")
+    if cfg.standalone.sequences < 2 or cfg.standalone.max_epochs < 1:
+        raise ValueError(f"{source}: standalone.sequences must be >= 2 (train and val) and max_epochs >= 1")
     if cfg.timing.frames < 1 or any(int(n) < 1 for n in cfg.timing.objects):
         raise ValueError(f"{source}: timing.frames / timing.objects must be >= 1")
 

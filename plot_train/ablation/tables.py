@@ -328,10 +328,42 @@ def table_labelacc(ctx: Context):
 
 
 def table_standalone(ctx: Context):
-    """Tab. 5 (top): raw labels vs the detector trained on them (plot_train.train.experiment)."""
-    raise NotImplementedError(
-        "the standalone table trains a detector (plot-train standalone --config ...); it is not run by "
-        "plot-train ablate on this bench: use `plot-train standalone`, whose standalone.md has this layout")
+    """Tab. 5 (top): raw PLOT labels vs the detector trained on them, through the lead's
+    ``plot_train.train.experiment.run_standalone`` on a world of its own (it needs train / val
+    sequences in the KITTI object layout: ``standalone`` settings of the config)."""
+    import dataclasses
+
+    from plot_train.ablation.bench_set import ensure_world
+    from plot_train.train.config import load_config, replace
+    from plot_train.train.experiment import run_standalone
+
+    cfg = ctx.config
+    st = cfg.standalone
+    root = ensure_world(ctx.worlds, st.seed, st.sequences, frames=st.frames, width=cfg.world.width,
+                        height=cfg.world.height, n_objects=cfg.world.n_objects, log=ctx.log)
+    tcfg = load_config(Path(st.config) if Path(st.config).is_absolute() else
+                       Path(__file__).resolve().parents[2] / st.config)
+    tcfg = replace(tcfg, "data", root=str(root / "object" / "training"), num_workers=0)
+    tcfg = replace(tcfg, "trainer", max_epochs=st.max_epochs)
+    tcfg = dataclasses.replace(tcfg, pseudo={"cache": str(ctx.out / "standalone_run" / "label_cache"),
+                                             "window": cfg.window})
+    res = run_standalone(tcfg, ctx.out / "standalone_run", classes=("Car",))
+    nums = res["numbers"]
+    rows, md_rows = [], []
+    for key, name, trained in (("raw", "raw PLOT labels", False), ("trained", "detector trained on them", True)):
+        full = nums[f"{key}_full"]["Car"]
+        row = {"name": name, "trained": trained, "AP_3D@0.3": full["3d"]["R40"]["0.3"],
+               "AP_BEV@0.3": full["bev"]["R40"]["0.3"], "AP_3D@0.5": full["3d"]["R40"].get("0.5"),
+               "AP_BEV@0.5": full["bev"]["R40"].get("0.5"), "val_frames": nums["val_frames"]}
+        rows.append(row)
+        p3d, pbev = paper.TAB5_STANDALONE["trained" if trained else "raw labels"]
+        md_rows.append(["yes" if trained else "no", "yes"] + _ap_cells(row, p3d, pbev))
+    notes = [f"Own world: seed {st.seed}, {st.sequences} sequences of {st.frames} frames (KITTI object layout: "
+             f"keyframes every 10 frames, val = whole sequences), {nums['val_frames']} validation keyframes; "
+             f"detector {st.config}, {st.max_epochs} epochs on this CPU; plot_train.train.experiment.run_standalone "
+             f"(report in {ctx.out / 'standalone_run'}). Paper: KITTI val, MonoDETR trained for 195 epochs."]
+    return _md(["Train", "GOM"] + AP_HEADER, md_rows), rows, {k: {"AP_3D@0.3": v[0], "AP_BEV@0.3": v[1]}
+                                                               for k, v in paper.TAB5_STANDALONE.items()}, notes
 
 
 BUILDERS = {
@@ -354,20 +386,27 @@ def run_table(name: str, ctx: Context) -> dict:
     t0 = time.perf_counter()
     md, rows, paper_rows, notes = BUILDERS[name](ctx)
     seconds = time.perf_counter() - t0
-    seqs, gt, moving, names = ctx.bench()
     w = ctx.config.world
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    head = [f"## {name} ({TABLES[name]})", "",
-            f"Cells: ours (paper). Ours: raw PLOT labels, Car, KITTI AP R40 %, on {len(names)} frames of "
-            f"{len(seqs)} synthetic sequences (seeds {list(w.seeds)}, {w.frames} frames, {w.width}x{w.height}, "
-            f"{w.n_objects} objects, sim perception preset {ctx.config.preset if name != 'noise' else 'per row'}), windows of {ctx.config.window} frames"
-            f"{' (QUICK settings)' if ctx.config.quick else ''}.", "",
-            f"Command: `{ctx.command}` ({date}, {seconds:.0f} s)", ""]
+    quick = " (QUICK settings)" if ctx.config.quick else ""
+    if name == "standalone":
+        validation = {"frames": rows[0].get("val_frames"), "sequences": [], "gt_car_labels": None}
+        what = (f"Cells: ours (paper). Ours: Car, KITTI AP R40 %, on the validation keyframes of the standalone "
+                f"world (see the note){quick}.")
+    else:
+        seqs, gt, moving, names = ctx.bench()
+        validation = {"frames": len(names), "sequences": [f"{s.tag}/{s.name}" for s in seqs],
+                      "gt_car_labels": int((gt.type_lower == "car").sum())}
+        preset = ctx.config.preset if name != "noise" else "per row"
+        what = (f"Cells: ours (paper). Ours: raw PLOT labels, Car, KITTI AP R40 %, on {len(names)} frames of "
+                f"{len(seqs)} synthetic sequences (seeds {list(w.seeds)}, {w.frames} frames, {w.width}x{w.height}, "
+                f"{w.n_objects} objects, sim perception preset {preset}), windows of {ctx.config.window} frames"
+                f"{quick}.")
+    head = [f"## {name} ({TABLES[name]})", "", what, "", f"Command: `{ctx.command}` ({date}, {seconds:.0f} s)", ""]
     text = "\n".join(head) + "\n" + md + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     doc = {"table": name, "paper_source": TABLES[name], "quick": ctx.config.quick, "command": ctx.command,
            "date": date, "seconds": round(seconds, 2), "config": ctx.config.to_dict(),
-           "validation": {"frames": len(names), "sequences": [f"{s.tag}/{s.name}" for s in seqs],
-                          "gt_car_labels": int((gt.type_lower == "car").sum())},
+           "validation": validation,
            "rows": rows, "paper": paper_rows, "notes": notes}
     ctx.out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(ctx.out / f"{name}.md", text)

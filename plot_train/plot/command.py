@@ -179,11 +179,12 @@ def _link(prev_last, first, perception, cfg):
     """cam(first of this window) -> cam(last of previous window) by a 2-frame camera registration."""
     from plot_train.data.frames import Window
     from plot_train.plot.camera_motion import estimate_camera_motion
-    from plot_train.plot.pipeline import run_perception
+    from plot_train.plot.pipeline import depths_for_tracks, run_perception
 
     wp = run_perception(Window(first.key[0], [prev_last, first]), perception, cfg.replace(object_points=1))
     g = wp.grounding
-    cm = estimate_camera_motion(g.tracks.tracks[:, g.background], g.tracks.visibility[:, g.background], wp.depths,
+    cm = estimate_camera_motion(g.tracks.tracks[:, g.background], g.tracks.visibility[:, g.background],
+                                depths_for_tracks(wp.depths),
                                 first.K, visibility_threshold=0.0, max_depth=cfg.background_max_depth,
                                 with_scale=cfg.with_scale, threshold=cfg.camera_ransac_threshold,
                                 iterations=cfg.camera_ransac_iterations, min_common=cfg.camera_min_common,

@@ -32,6 +32,7 @@ class PlotConfig:
     background_points: int = 600  # background queries in total over the window
     background_query_every: int = 5  # background queries are sampled every N frames (and at frame 0)
     background_margin: int = 8  # px; background queries keep this far from any object mask
+    background_exclude_boxes: bool = True  # and out of every instance's whole 2D box (real traffic)
     hungarian_iou: float = 0.4  # appendix: IoU threshold tracked vs predicted mask
     min_tracked_points: int = 3  # visible tracked points needed to draw a tracked mask (convex hull)
 

@@ -69,10 +69,23 @@ def sample_in_mask(mask: np.ndarray, n: int, rng: np.random.Generator, erode: in
 
 
 def sample_background(instances: Instances, n: int, margin: int, rng: np.random.Generator,
-                      shape: tuple[int, int]) -> np.ndarray:
-    """Up to ``n`` pixels (x, y) outside every object mask dilated by ``margin`` px."""
+                      shape: tuple[int, int], exclude_boxes: bool = True) -> np.ndarray:
+    """Up to ``n`` pixels (x, y) outside every object mask dilated by ``margin`` px.
+
+    With ``exclude_boxes`` the instances' whole 2D boxes are left out too: a mask refined from a
+    box (or a segmenter's thin mask) leaves parts of a vehicle outside it, and on real traffic
+    those parts, moving with the vehicle, outnumbered the static background and dragged the
+    camera motion backwards (docs/bench/real_motion.md).
+    """
     h, w = shape
     union = instances.masks.any(0) if len(instances) else np.zeros((h, w), bool)
+    if exclude_boxes and len(instances) and instances.boxes is not None:
+        union = union.copy()
+        for left, top, right, bottom in np.asarray(instances.boxes, float):
+            x0, y0 = max(int(np.floor(left)), 0), max(int(np.floor(top)), 0)
+            x1, y1 = min(int(np.ceil(right)) + 1, w), min(int(np.ceil(bottom)) + 1, h)
+            if x1 > x0 and y1 > y0:
+                union[y0:y1, x0:x1] = True
     if margin > 0 and union.any():
         import cv2
 
@@ -88,7 +101,7 @@ def sample_background(instances: Instances, n: int, margin: int, rng: np.random.
 
 def build_queries(instances: Sequence[Instances], shape: tuple[int, int], *, object_points: int,
                   object_mask_erode: int, background_points: int, background_query_every: int,
-                  background_margin: int, seed: int):
+                  background_margin: int, seed: int, background_exclude_boxes: bool = True):
     """Queries (N,3) (t, x, y) for all masks and the background, plus who seeded each.
 
     Returns (queries, object_queries dict (t,k) -> indices, background indices).
@@ -108,7 +121,7 @@ def build_queries(instances: Sequence[Instances], shape: tuple[int, int], *, obj
     per = int(np.ceil(background_points / max(1, len(bg_frames))))
     bg = []
     for t in bg_frames:
-        xy = sample_background(instances[t], per, background_margin, rng, shape)
+        xy = sample_background(instances[t], per, background_margin, rng, shape, background_exclude_boxes)
         chunks.append(np.column_stack([np.full(len(xy), t, np.float32), xy]))
         bg.append(np.arange(n, n + len(xy)))
         n += len(xy)
@@ -119,13 +132,15 @@ def build_queries(instances: Sequence[Instances], shape: tuple[int, int], *, obj
 
 def ground_window(frames, instances: Sequence[Instances], tracker, *, object_points: int = 48,
                   object_mask_erode: int = 1, background_points: int = 600,
-                  background_query_every: int = 5, background_margin: int = 8, seed: int = 0) -> Grounding:
+                  background_query_every: int = 5, background_margin: int = 8, seed: int = 0,
+                  background_exclude_boxes: bool = True) -> Grounding:
     """Sample queries for all predicted masks and the background and track them (one tracker call)."""
     shape = (frames[0].height, frames[0].width)
     queries, obj, bg = build_queries(instances, shape, object_points=object_points,
                                      object_mask_erode=object_mask_erode, background_points=background_points,
                                      background_query_every=background_query_every,
-                                     background_margin=background_margin, seed=seed)
+                                     background_margin=background_margin, seed=seed,
+                                     background_exclude_boxes=background_exclude_boxes)
     T = len(frames)
     if len(queries) == 0:
         tracks = Tracks(np.zeros((T, 0, 2), np.float32), np.zeros((T, 0), bool), queries)

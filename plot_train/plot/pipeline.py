@@ -124,8 +124,18 @@ def run_perception(window: Window, perception: Perception, config: PlotConfig) -
     g = ground_window(frames, instances, perception.tracker, object_points=config.object_points,
                       object_mask_erode=config.object_mask_erode, background_points=config.background_points,
                       background_query_every=config.background_query_every,
-                      background_margin=config.background_margin, seed=config.seed)
+                      background_margin=config.background_margin, seed=config.seed,
+                      background_exclude_boxes=config.background_exclude_boxes)
     return WindowPerception(instances, depths, g)
+
+
+def depths_for_tracks(depths: np.ndarray) -> np.ndarray:
+    """The depth maps tracks are lifted with: sparse depth (LiDAR, under SPARSE_DEPTH_FRACTION of the
+    pixels valid) gets each empty pixel the nearest return within 4 px, since a tracked pixel
+    rarely lands exactly on a return; dense depth is returned as it is (the same object)."""
+    if (depths > 0).mean() < SPARSE_DEPTH_FRACTION:
+        return np.stack([G.fill_sparse_depth(d) for d in depths])
+    return depths
 
 
 def label_window(window: Window, perception: Perception, config: PlotConfig | None = None, *,
@@ -166,9 +176,8 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
         log.append("one-frame window: no camera motion, no temporal association (single-frame boxes)")
 
     # ---- sparse depth (LiDAR): tracks sample the nearest return within a few pixels
-    track_depths = wp.depths
-    if (wp.depths > 0).mean() < SPARSE_DEPTH_FRACTION:
-        track_depths = np.stack([G.fill_sparse_depth(d) for d in wp.depths])
+    track_depths = depths_for_tracks(wp.depths)
+    if track_depths is not wp.depths:
         log.append("sparse depth: track points take the nearest depth within 4 px")
 
     # ---- camera motion (Eq. 4)

@@ -155,5 +155,9 @@ def test_config_errors_name_the_field(tmp_path):
         config_from_dict({"world": {"frames": 0}})
     with pytest.raises(ValueError, match="unknown key"):
         config_from_dict({"windw": 3})
+    with pytest.raises(ValueError, match="standalone.sequences"):
+        config_from_dict({"standalone": {"sequences": 1}})
+    with pytest.raises(ValueError, match="preset"):
+        config_from_dict({"preset": "no-such-preset"})
     cfg = config_from_dict({"window": 20, "quick": {"window": 5}}, quick=True)
     assert cfg.window == 5 and cfg.quick

@@ -125,11 +125,6 @@ def _check_follows(none, boxes):
 
 
 @pytest.mark.realdata
-@pytest.mark.xfail(strict=False, reason=(
-    "the labeler samples background queries outside the depth-refined masks only: the rest of each box "
-    "(windows, the truck's grazing side, the mask margins) stays background, 55 % of the lifted background "
-    "points lie on vehicles and the camera motion runs backwards with them; needs whole-box background "
-    "exclusion in plot_train/plot/grounding.py (docs/bench/real_motion.md, 'What would fix it')"))
 def test_labeler_boxes_run_follows_lidar_odometry(clip):
     """Issue 10: with the box masks the camera motion follows the LiDAR odometry; registered on
     everything (--segmenter none) it does not. The labeler's camera motion exactly as it is
