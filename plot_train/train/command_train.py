@@ -56,7 +56,7 @@ def label_source_for(pseudo: str, cfg, data_root: str, split: str):
     return label_dir_source(p)
 
 
-def build_trainer(cfg, out_dir, *, callbacks_extra=()):
+def build_trainer(cfg, out_dir, *, callbacks_extra=(), progress: bool = True):
     """The Trainer with checkpoints (last + best val AP), CSV (+ TensorBoard when installed) logs."""
     import importlib.util
 
@@ -81,7 +81,7 @@ def build_trainer(cfg, out_dir, *, callbacks_extra=()):
                      devices=_devices(t.devices), num_nodes=t.num_nodes, strategy=t.strategy,
                      log_every_n_steps=t.log_every_n_steps, check_val_every_n_epoch=t.check_val_every_n_epoch,
                      default_root_dir=str(out_dir), logger=loggers, callbacks=callbacks,
-                     gradient_clip_val=cfg.optim.grad_clip, enable_progress_bar=False)
+                     gradient_clip_val=cfg.optim.grad_clip, enable_progress_bar=progress)
 
 
 def build_module(cfg):
@@ -123,6 +123,22 @@ def run(args: argparse.Namespace) -> int:
     trainer = build_trainer(cfg, out)
     if args.limit_train_batches is not None:
         trainer.limit_train_batches = args.limit_train_batches
+    import time
+
+    t0 = time.perf_counter()
     trainer.fit(module, datamodule=dm, ckpt_path=args.resume)
-    print(f"checkpoints in {out / 'checkpoints'}")
+    seconds = time.perf_counter() - t0
+    if trainer.is_global_zero:
+        from plot_train.train.train_report import write_train_report
+
+        ap_cb = next((c for c in trainer.callbacks if hasattr(c, "last") and isinstance(c.last, dict)), None)
+        ckpt = trainer.checkpoint_callback
+        best = (getattr(ckpt, "best_model_path", "") or getattr(ckpt, "last_model_path", "")) if ckpt else ""
+        counts = None
+        if getattr(source, "cache", None) is not None:
+            s = source.cache.stats
+            counts = {"cache hits": s.hits, "windows labeled": s.misses, "torn entries redone": s.torn}
+        report = write_train_report(out, cfg.to_dict(), pseudo=args.pseudo, seconds=seconds,
+                                    ap=ap_cb.last if ap_cb else None, checkpoint=best or None, label_counts=counts)
+        print(f"checkpoints in {out / 'checkpoints'}; report: {report}")
     return 0

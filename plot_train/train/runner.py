@@ -31,11 +31,7 @@ def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_
     if init_from is not None:
         state = torch.load(str(init_from), map_location="cpu", weights_only=False)["state_dict"]
         module.load_state_dict(state)
-    trainer = build_trainer(cfg, out)
-    if progress:
-        from lightning.pytorch.callbacks import TQDMProgressBar
-
-        trainer.callbacks.append(TQDMProgressBar(refresh_rate=1))
+    trainer = build_trainer(cfg, out, progress=progress)
     trainer.fit(module, datamodule=dm, ckpt_path=None if resume is None else str(resume))
     ckpt = trainer.checkpoint_callback
     best = getattr(ckpt, "best_model_path", "") or getattr(ckpt, "last_model_path", "")

@@ -51,6 +51,8 @@ def test_two_process_ddp_training_over_the_shared_cache(world: Path, tmp_path: P
     assert "world_size: 2" in (proc.stdout + proc.stderr) or "Initializing distributed: GLOBAL_RANK: 1" in (
         proc.stdout + proc.stderr)
     assert list((out / "checkpoints").glob("*.ckpt")), "no checkpoint written"
+    report = (out / "report.md").read_text()
+    assert "plot-train train --pseudo plot" in report and "windows labeled" in report
     entries = [json.loads(p.read_text()) for p in (tmp_path / "cache").rglob("*.json")]
     labeled = re.findall(r"PLOT labeled window (\S+ \d+-\d+) in", proc.stdout + proc.stderr)
     pids = set(re.findall(r"PLOT labeled window .* \(pid (\d+)\)", proc.stdout + proc.stderr))
