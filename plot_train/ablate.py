@@ -3,7 +3,8 @@
     plot-train ablate --table NAME [--config FILE] [--out DIR] [--worlds DIR] [--preset NAME] [--quick]
 
 NAME is one of frames, gom, noise, camera-motion, intrinsics, labelacc, standalone, or ``all``
-(every table but standalone, which trains a detector: use ``plot-train standalone``). Each table
+(every table but standalone, which trains a detector through plot_train.train.experiment.run_standalone
+on a world of its own, so it runs only when asked for by name). Each table
 writes OUT/<name>.md (the paper's layout, cells "ours (paper)") and OUT/<name>.json; the
 validation worlds are written once into --worlds (default OUT/worlds) and reused. --quick
 uses the config's ``quick:`` settings (a smaller world: a minute or two per table).
@@ -21,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plot-train ablate`` (cheap: no heavy imports)."""
     parser.add_argument("--table", required=True, nargs="+", choices=TABLE_NAMES + ("all",),
                         help="table(s) to build (paper file names: tab4_v2 = frames, ...); 'all' = every "
-                             "table but standalone")
+                             "table but standalone (it trains a detector)")
     parser.add_argument("--config", default=None, help="ablation YAML (default configs/ablation.yaml)")
     parser.add_argument("--out", default="runs/ablation", help="output folder (default runs/ablation)")
     parser.add_argument("--worlds", default=None, help="cache folder of the validation worlds (default OUT/worlds)")
