@@ -300,6 +300,10 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
                 continue
             fl = list(b.flags) + list(fused.flags) + ([] if observed else ["recovered"]) + \
                 (["few_points"] if len(clouds[t]) < config.min_box_points else [])
+            src = wp.instances[t].source
+            if observed and src is not None:
+                # how this frame's mask was made (e.g. the boxes segmenter: depth_mode / eroded_box)
+                fl.append(f"mask:{src[tr.observations[t]]}")
             out.objects[t].append(obj)
             out.track_ids[t].append(tr.track_id)
             out.motion[t].append("moving" if moving else "static")

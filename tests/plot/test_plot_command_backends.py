@@ -179,6 +179,9 @@ def test_boxes_segmenter_labels_the_world_and_writes_report(world, gt, kitti_box
     assert total >= 3 and hits / total >= 0.6, (hits, total)
     side = read_sidecar(files[5])
     assert side["provenance"]["perception"]["segmenter"]["name"] == "boxes"
+    # the sidecar records how each observed box's mask was made (issue 10: depth mode or eroded box)
+    mask_flags = {fl for p in files for obj in read_sidecar(p)["flags"] for fl in obj if fl.startswith("mask:")}
+    assert mask_flags and mask_flags <= {"mask:depth_mode", "mask:eroded_box"}, mask_flags
     report = (out / "report.md").read_text()
     assert "windows labeled | 2" in report and "## Timings" in report and "| segmenter | boxes |" in report
     capsys.readouterr()
