@@ -5,7 +5,7 @@
 world:
   full:  {sequences: 6, frames: 60, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
   quick: {sequences: 2, frames: 40, width: 416, height: 128, n_objects: 10, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
-  quick_epochs: 4
+  quick_epochs: 20
 seed: 0
 model:
   num_classes: 3

@@ -131,7 +131,8 @@ def _construct(cls: Any, kwargs: dict, backend: str) -> Any:
 
 def _build_boxes(opts: dict, depth_backend: Any):
     """The ``boxes`` segmenter: options boxes=PATH (folder or MOT det.txt), cls, frame_offset,
-    min_score, cache_size, and BoxMaskConfig fields (gap_m, gap_rel, ...)."""
+    min_score, cache_size, and BoxMaskConfig fields (bin_rel, sep_frac, bridge_bins, min_mode_frac,
+    min_samples, min_mask_frac, erode_frac)."""
     mod = importlib.import_module("plot_train.perception.boxes")
     path = opts.pop("boxes", None) or opts.pop("path", None)
     if path is None:

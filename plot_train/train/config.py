@@ -113,6 +113,9 @@ class TrainConfig:
     # PLOT labels for ``--pseudo plot`` (cache, windows, labeler and perception settings), validated
     # by :class:`plot_train.pseudo.source.PseudoSettings`; empty = its defaults.
     pseudo: dict[str, Any] = field(default_factory=dict)
+    # The synthetic world ``plot-train demo`` writes (configs/demo.yaml); other commands ignore it,
+    # so the demo's config also serves ``train`` / ``standalone`` / ``selftrain`` on that world.
+    world: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return _plain(dataclasses.asdict(self))
