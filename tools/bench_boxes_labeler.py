@@ -48,8 +48,8 @@ class WholeBoxSegmenter:
     def segment(self, frame, prompts):
         inst = self.inner.segment(frame, prompts)
         masks = np.zeros_like(inst.masks)
-        for k, (l, t, r, b) in enumerate(np.asarray(inst.boxes, float)):
-            masks[k, int(t):int(np.ceil(b)) + 1, int(l):int(np.ceil(r)) + 1] = True
+        for k, (x0, y0, x1, y1) in enumerate(np.asarray(inst.boxes, float)):
+            masks[k, int(y0):int(np.ceil(y1)) + 1, int(x0):int(np.ceil(x1)) + 1] = True
         inst.masks = masks
         return inst
 
@@ -102,7 +102,7 @@ def main() -> None:
     for name, d in preds.items():
         js = evaluate_kitti(gt, LabelSet.from_objects(d), ecfg).to_json()["Car"]
 
-        def f(metric, iou):
+        def f(metric, iou, js=js):
             return " / ".join(f"{v:.1f}" for v in js[metric]["R40"][iou])
 
         print(f"| {name} | {f('bev', '0.3')} | {f('3d', '0.3')} | {f('bev', '0.5')} | {f('3d', '0.5')} |")

@@ -11,8 +11,9 @@ Conventions:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -33,7 +34,7 @@ class Instances:
         return int(self.masks.shape[0])
 
     @staticmethod
-    def empty(height: int, width: int) -> "Instances":
+    def empty(height: int, width: int) -> Instances:
         return Instances(np.zeros((0, height, width), bool), [], np.zeros(0, np.float32))
 
 

@@ -52,7 +52,7 @@ class PseudoSettings:
     labels_dir: str | None = None
 
     @staticmethod
-    def from_dict(values: dict | None, where: str = "pseudo") -> "PseudoSettings":
+    def from_dict(values: dict | None, where: str = "pseudo") -> PseudoSettings:
         import dataclasses
 
         values = dict(values or {})

@@ -15,8 +15,15 @@ from plot_train.data.atomic import atomic_write_json
 from plot_train.pseudo.source import build_label_source
 from plot_train.report import Report
 from plot_train.train.config import TrainConfig
-from plot_train.train.standalone import (StandaloneRow, bev_figure, evaluate_frames, pick_frames, read_ground_truth,
-                                         standalone_table, summary_numbers)
+from plot_train.train.standalone import (
+    StandaloneRow,
+    bev_figure,
+    evaluate_frames,
+    pick_frames,
+    read_ground_truth,
+    standalone_table,
+    summary_numbers,
+)
 
 
 def label_split(cfg: TrainConfig, split: str, progress: bool = True):

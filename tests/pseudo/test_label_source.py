@@ -45,7 +45,7 @@ def test_specs_share_sequence_windows(world: Path):
     assert windows <= {("0000", 0, 20), ("0000", 20, 32)} and len(windows) < len(ids)
     assert all(s.start <= s.keyframe < s.stop for s in specs.values())
     centred = synthetic_keyframe_specs(world, ids, mode="keyframe", size=5)
-    for fid, s in centred.items():
+    for s in centred.values():
         assert s.stop - s.start == 5 and s.start <= s.keyframe < s.stop
 
 

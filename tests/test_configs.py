@@ -1,0 +1,55 @@
+"""Every shipped config loads through the loader of the command that reads it (unknown keys fail)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@pytest.mark.parametrize("name", ["demo.yaml", "monodetr_kitti.yaml", "monodetr_small.yaml"])
+def test_training_configs_load(name):
+    from plot_train.train.config import load_config
+
+    cfg = load_config(CONFIGS / name)
+    assert cfg.data.resolution[0] % 32 == 0 and cfg.model
+
+
+def test_demo_config_has_both_worlds_and_a_valid_pseudo_section():
+    from plot_train.pseudo.source import PseudoSettings
+
+    raw = yaml.safe_load((CONFIGS / "demo.yaml").read_text())
+    assert {"full", "quick"} <= set(raw["world"])
+    s = PseudoSettings.from_dict(raw["pseudo"])
+    assert s.window == 20 and s.perception["tracker"] == "flow"  # the real tracker, as the mission says
+
+
+@pytest.mark.parametrize("name", ["kitti_plot.yaml", "kitti360_plot.yaml"])
+def test_label_configs_load(name):
+    from plot_train.perception.registry import perception_settings
+    from plot_train.plot.config import PlotConfig
+
+    raw = yaml.safe_load((CONFIGS / name).read_text())
+    cfg = PlotConfig.from_dict(raw["plot"])
+    assert cfg.hungarian_iou == 0.4 and cfg.window == 20
+    assert perception_settings(raw)["segmenter"]
+
+
+def test_ablation_config_loads():
+    from plot_train.ablation.config import load_config
+
+    assert load_config(CONFIGS / "ablation.yaml") is not None
+
+
+def test_unknown_training_key_names_the_file_and_key(tmp_path):
+    from plot_train.train.config import load_config
+
+    raw = yaml.safe_load((CONFIGS / "monodetr_small.yaml").read_text())
+    raw["data"]["batchsize"] = 3
+    p = tmp_path / "bad.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ValueError, match=r"bad\.yaml.*batchsize"):
+        load_config(p)
