@@ -174,14 +174,15 @@ def part_loader(a) -> None:
                          cwd=ROOT, capture_output=True, text=True)
     print(out.stdout.strip() if out.returncode == 0 else f"bench_pseudo failed ({out.returncode}):\n{out.stderr[-2000:]}")
     print()
+    from plot_train.data.kitti.splits import read_split
     from plot_train.pseudo.source import PlotLabelSource, PseudoSettings
-    from plot_train.pseudo.windows import read_split_ids, synthetic_keyframe_specs
+    from plot_train.pseudo.windows import synthetic_keyframe_specs
     from plot_train.train.config import AugmentConfig
     from plot_train.train.kitti_dataset import KittiDetectionDataset
 
     root = world(a.work, 73, 60, 10, a.resolution, sequences=2)  # 4 keyframes per sequence, 3 windows
     obj = root / "object" / "training"
-    ids = read_split_ids(obj, "trainval")
+    ids = read_split(obj, "trainval")
     settings = PseudoSettings()
     specs = synthetic_keyframe_specs(root, ids, mode=settings.window_mode, size=settings.window)
     rates = {"miss": [], "hit": []}

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from plot_train.data.atomic import atomic_write_text
+from plot_train.data.atomic import atomic_write_text, json_default
 
 log = logging.getLogger(__name__)
 
@@ -36,19 +36,7 @@ CACHE_FORMAT = 1
 
 def canonical_json(obj: Any) -> str:
     """JSON with sorted keys and no whitespace, so equal content gives equal text."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
-
-
-def _json_default(o: Any) -> Any:
-    import numpy as np
-
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable in a cache key: {type(o).__name__}")
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), default=json_default)
 
 
 def cache_key(window: dict, config: dict, backends: dict) -> str:

@@ -176,13 +176,14 @@ def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: di
 
     ``cfg`` is the training config (its ``pseudo`` section is read when ``pseudo`` is None).
     """
-    from plot_train.pseudo.windows import read_split_ids, synthetic_keyframe_specs, synthetic_world_root
+    from plot_train.data.kitti.splits import read_split
+    from plot_train.pseudo.windows import synthetic_keyframe_specs, synthetic_world_root
 
     if pseudo is None:
         pseudo = getattr(cfg, "pseudo", None)
     settings = PseudoSettings.from_dict(pseudo)
     root = Path(data_root)
-    ids = read_split_ids(root, split)
+    ids = read_split(root, split)
     world = synthetic_world_root(root)
     if world is None:
         raise ValueError(

@@ -59,23 +59,6 @@ class WindowSpec:
         raise ValueError(f"unknown layout {self.layout!r}")
 
 
-def read_split_ids(object_training_dir: str | Path, split: str) -> list[str]:
-    """Frame ids of ``split`` from ``DIR/ImageSets/<split>.txt`` or ``DIR/../ImageSets/<split>.txt``.
-
-    ``all`` without a split file means every image in ``DIR/image_2``.
-    """
-    root = Path(object_training_dir)
-    for cand in (root / "ImageSets" / f"{split}.txt", root.parent / "ImageSets" / f"{split}.txt"):
-        if cand.is_file():
-            ids = [ln.strip() for ln in cand.read_text().splitlines() if ln.strip()]
-            if not ids:
-                raise ValueError(f"{cand}: split file is empty")
-            return ids
-    if split == "all":
-        return sorted(p.stem for p in (root / "image_2").glob("*.png"))
-    raise FileNotFoundError(f"no split file {split}.txt in {root / 'ImageSets'} or {root.parent / 'ImageSets'}")
-
-
 def synthetic_world_root(object_training_dir: str | Path) -> Path | None:
     """The world folder of a synthetic object layout ``WORLD/object/training`` (None otherwise)."""
     p = Path(object_training_dir).resolve()

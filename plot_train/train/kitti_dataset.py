@@ -23,6 +23,7 @@ from monodetr import EncodedBoxes, HeadingCoder
 from plot_train.data.kitti.calib import read_calib_file
 from plot_train.data.kitti.labels import read_label_file
 from plot_train.data.kitti.objects import KittiObject
+from plot_train.data.kitti.splits import read_split
 from plot_train.train.augment import (
     AugmentDraw,
     affine_matrix,
@@ -76,23 +77,6 @@ def collate(samples: list[Sample]) -> Batch:
     return Batch(frame_ids=[s.frame_id for s in samples], images=torch.stack([s.image for s in samples]),
                  P2=torch.stack([s.P2 for s in samples]), targets=[s.targets for s in samples],
                  net_to_image=[s.net_to_image for s in samples], image_sizes=[s.image_size for s in samples])
-
-
-def read_split(root: Path, split: str) -> list[str]:
-    """Frame ids of ``split`` (see the module docstring)."""
-    for cand in (root / "ImageSets" / f"{split}.txt", root.parent / "ImageSets" / f"{split}.txt"):
-        if cand.is_file():
-            ids = [ln.strip() for ln in cand.read_text().splitlines() if ln.strip()]
-            if not ids:
-                raise ValueError(f"{cand}: split file is empty")
-            return ids
-    if split == "all":
-        ids = sorted(p.stem for p in (root / "image_2").glob("*.png"))
-        if not ids:
-            raise FileNotFoundError(f"{root / 'image_2'}: no .png images")
-        return ids
-    raise FileNotFoundError(f"no split file {split}.txt in {root / 'ImageSets'} or {root.parent / 'ImageSets'} "
-                            "(use split 'all' for every image)")
 
 
 def label_dir_source(label_dir: str | Path) -> LabelSource:

@@ -147,9 +147,9 @@ def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(),
     report = Report(f"plot-train selftrain ({rounds} rounds)", out, config=cfg.to_dict())
     train_source, _ = label_split(cfg, cfg.data.train_split, progress=progress)
     train_ids = sorted(train_source.specs)
-    from plot_train.pseudo.windows import read_split_ids
+    from plot_train.data.kitti.splits import read_split
 
-    val_ids = read_split_ids(cfg.data.root, cfg.data.val_split)
+    val_ids = read_split(cfg.data.root, cfg.data.val_split)
     gt_val = read_ground_truth(cfg.data.root, val_ids)
     ious = tuple(float(v) for v in cfg.eval.iou_thresholds)
     classes = tuple(c for c in cfg.data.classes if c in ("Car", "Pedestrian", "Cyclist"))

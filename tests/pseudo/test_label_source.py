@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 
 from plot_train.data.kitti.labels import format_label_line, read_label_file
+from plot_train.data.kitti.splits import read_split
 from plot_train.data.synthetic.config import WorldConfig
 from plot_train.data.synthetic.writer import write_world
 from plot_train.pseudo.source import build_label_source
-from plot_train.pseudo.windows import read_split_ids, synthetic_keyframe_specs
+from plot_train.pseudo.windows import synthetic_keyframe_specs
 
 TINY = dict(width=416, height=128, frames=32, n_objects=6, keyframe_stride=3, threads=1)
 PERCEPTION = {"segmenter": "sim", "depth": "sim", "tracker": "sim",
@@ -38,7 +39,7 @@ def _lines(objs) -> list[str]:
 
 
 def test_specs_share_sequence_windows(world: Path):
-    ids = read_split_ids(world / "object" / "training", "trainval")
+    ids = read_split(world / "object" / "training", "trainval")
     specs = synthetic_keyframe_specs(world, ids, mode="sequence", size=20)
     windows = {(s.sequence, s.start, s.stop) for s in specs.values()}
     # 32 frames = windows [0, 20) and [20, 32); keyframes of one window share it
