@@ -33,7 +33,7 @@ optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [16, 22
 trainer: {max_epochs: 20, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 5}
 eval: {iou_thresholds: [0.5, 0.3]}
 pseudo:
-  cache: runs/demo/label_cache            # the demo points this inside its output folder
+  cache: null                             # null: WORLD/label_cache (the demo puts it in its output folder)
   window_mode: sequence
   window: 20
   plot: {}

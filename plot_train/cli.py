@@ -54,14 +54,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Errors a user can fix (a missing file, a malformed line, a bad value): one line naming the file and
+# field, not a traceback. PLOT_TRAIN_DEBUG=1 shows the traceback.
+USER_ERRORS = (OSError, ValueError, KeyError)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import os
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
         return 0
     module = importlib.import_module(args._module)
-    return int(module.run(args) or 0)
+    try:
+        return int(module.run(args) or 0)
+    except USER_ERRORS as exc:
+        if os.environ.get("PLOT_TRAIN_DEBUG"):
+            raise
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"plot-train {args.command}: error: {msg} ({type(exc).__name__}; PLOT_TRAIN_DEBUG=1 for the traceback)",
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -58,15 +58,24 @@ def run(args: argparse.Namespace) -> int:
     epochs = args.max_epochs or (int(world_cfg.get("quick_epochs", 4)) if args.quick else None)
     if epochs:
         cfg = replace(cfg, "trainer", max_epochs=epochs, check_val_every_n_epoch=max(1, epochs))
-    report = Report("plot-train demo" + (" (quick)" if args.quick else ""), out, config={"world": w, **cfg.to_dict()})
+    report = Report("plot-train demo" + (" (quick)" if args.quick else ""), out, config={**cfg.to_dict(), "world": dict(w)})
 
     print(f"[1/3] synthetic world -> {world_dir}")
     t0 = time.perf_counter()
     seed = int(w.pop("seed", 0))
     n_seq = int(w.pop("sequences"))
     done = world_dir / "world.json"
-    if done.is_file() and (world_dir / "object" / "ImageSets" / "val.txt").is_file() and \
-            yaml.safe_load(done.read_text()).get("seed") == seed:
+    # reuse only a finished world made with this very seed, sequence count and config (--quick and
+    # the full demo share a seed but not a config)
+    import json
+
+    try:
+        made = json.loads(done.read_text()) if done.is_file() else {}
+    except ValueError:
+        made = {}
+    if (world_dir / "object" / "ImageSets" / "val.txt").is_file() and made.get("seed") == seed and \
+            len(made.get("sequences") or {}) == n_seq and \
+            made.get("config") == json.loads(json.dumps(WorldConfig(**w).to_dict())):
         print("      (already written: reusing it)")
     else:
         summary = write_world(world_dir, sequences=n_seq, seed=seed, config=WorldConfig(**w), log=None)

@@ -39,7 +39,11 @@ class Report:
     sections: list[tuple[str, str]] = field(default_factory=list)
     timings: list[tuple[str, float]] = field(default_factory=list)
     images: list[tuple[str, str]] = field(default_factory=list)
-    _t0: float = field(default_factory=time.perf_counter)
+    _t0: float = field(default_factory=time.perf_counter)  # start of the run (see ``started_seconds_ago``)
+
+    def started_seconds_ago(self, seconds: float) -> None:
+        """Date the run's start back (a report made after the work it reports)."""
+        self._t0 = time.perf_counter() - float(seconds)
 
     def add(self, heading: str, markdown: str) -> None:
         self.sections.append((heading, markdown))

@@ -7,7 +7,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-import tomllib
+import pytest
+
+try:
+    import tomllib  # Python >= 3.11
+except ModuleNotFoundError:  # pyproject.toml allows 3.10
+    tomllib = pytest.importorskip("tomli")
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -96,6 +96,21 @@ def _run_kitti(args) -> int:
     if args.ranges is not None:
         ranges = tuple(parse_bins(args.ranges)) if args.ranges else DEFAULT_RANGES
     names = list_frames(args.gt, args.split)
+    if not names:
+        print(f"error: no ground-truth label files (NNNNNN.txt) in {args.gt}"
+              + (f" for split {args.split}" if args.split else "")
+              + " (a synthetic world's per-frame labels are WORLD/object/training/label_2)", file=sys.stderr)
+        return 2
+    from pathlib import Path as _Path
+
+    if not _Path(args.pred).is_dir():
+        print(f"error: prediction folder not found: {args.pred}", file=sys.stderr)
+        return 2
+    missing = sum(not (_Path(args.pred) / f"{n}.txt").is_file() for n in names)
+    if missing:
+        # the devkit stops on a missing file; we count it as a frame without detections, and say so
+        print(f"note: {missing} of {len(names)} frames have no prediction file in {args.pred}: "
+              "counted as frames without detections", file=sys.stderr)
     gt = load_label_folder(args.gt, names, detections=False)
     det = load_label_folder(args.pred, names, detections=True, default_score=args.default_score)
     class_iou = None

@@ -100,7 +100,7 @@ def read_label_folder_file(path: str | os.PathLike) -> list:
 
 
 def list_frames(gt_dir: str | os.PathLike, split: str | os.PathLike | None = None) -> list[str]:
-    """Frame names to evaluate: the split file's lines (e.g. ``000001``) or every ``*.txt`` of gt_dir."""
+    """Frame names to evaluate: the split file's lines (e.g. ``000001``) or every numbered ``*.txt`` of gt_dir."""
     gt_dir = Path(gt_dir)
     if not gt_dir.is_dir():
         raise FileNotFoundError(f"ground-truth folder not found: {gt_dir}")
@@ -111,7 +111,8 @@ def list_frames(gt_dir: str | os.PathLike, split: str | os.PathLike | None = Non
             raise FileNotFoundError(f"{len(missing)} frames of split {split} have no ground truth in "
                                     f"{gt_dir}, e.g. {missing[0]}.txt")
         return names
-    return sorted(p.stem for p in gt_dir.glob("*.txt"))
+    # KITTI label files are named by frame number; calib.txt, poses.txt and the like are not labels
+    return sorted(p.stem for p in gt_dir.glob("*.txt") if p.stem.isdigit())
 
 
 def load_label_folder(folder: str | os.PathLike, frame_names: list[str], *, detections: bool,

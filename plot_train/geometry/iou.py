@@ -181,7 +181,8 @@ def _pair_overlap(a: np.ndarray, b: np.ndarray, mode: str, three_d: bool) -> np.
         size_b = b[:, 4] * b[:, 5]
     denom = {"iou": size_a + size_b - inter, "a": size_a, "b": size_b}[mode]
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(inter > 0, inter / np.where(inter > 0, denom, 1.0), 0.0)
+        # the clipped polygon of two identical boxes can exceed the box area by ~1e-12: keep [0, 1]
+        return np.clip(np.where(inter > 0, inter / np.where(inter > 0, denom, 1.0), 0.0), 0.0, 1.0)
 
 
 def pairwise_overlap(a, b, metric: str, mode: str = "iou") -> np.ndarray:

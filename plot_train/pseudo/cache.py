@@ -1,4 +1,4 @@
-"""The label cache shared by DataLoader workers, DDP ranks and ``plot-train label`` shards.
+"""The label cache shared by DataLoader workers and DDP ranks (and by every training run on the same data).
 
 One entry per labeled window, named by a content key (see :func:`cache_key`): the window's
 identity, the labeler configuration and the perception backends' identities. A changed config or
@@ -79,23 +79,26 @@ class LabelCache:
         """The entry's payload, or None when missing or torn (a torn entry is removed)."""
         path = self.path(key)
         try:
-            text = path.read_text(encoding="utf-8")
+            fh = open(path, "rb")
         except FileNotFoundError:
             return None
-        try:
-            entry = json.loads(text)
-            body = entry["body"]
-            digest = hashlib.sha256(canonical_json(body).encode("utf-8")).hexdigest()
-            if entry.get("sha256") != digest or entry.get("key") != key:
-                raise ValueError("checksum or key mismatch")
-        except (ValueError, KeyError, TypeError) as exc:
-            log.warning("label cache: torn entry %s (%s); it will be recomputed", path, exc)
-            self.stats.torn += 1
+        with fh:  # held open until the unlink check below, so its inode cannot be reused meanwhile
             try:
-                path.unlink()
-            except FileNotFoundError:
-                pass
-            return None
+                entry = json.loads(fh.read().decode("utf-8"))
+                body = entry["body"]
+                digest = hashlib.sha256(canonical_json(body).encode("utf-8")).hexdigest()
+                if entry.get("sha256") != digest or entry.get("key") != key:
+                    raise ValueError("checksum or key mismatch")
+            except (ValueError, KeyError, TypeError) as exc:
+                log.warning("label cache: torn entry %s (%s); it will be recomputed", path, exc)
+                self.stats.torn += 1
+                try:
+                    # only the copy we read: another process may have replaced it with a whole entry since
+                    if os.stat(path).st_ino == os.fstat(fh.fileno()).st_ino:
+                        path.unlink()
+                except FileNotFoundError:
+                    pass
+                return None
         return body
 
     def store(self, key: str, body: dict) -> Path:

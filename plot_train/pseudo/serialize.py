@@ -32,7 +32,7 @@ def labels_to_body(labels, spec_identity: dict) -> dict:
 
 
 def body_frame_objects(body: dict, frame: int, where: str = "cache entry") -> list[KittiObject]:
-    """The KITTI objects of sequence frame ``frame`` in a cache body (empty when not labeled)."""
+    """The KITTI objects of sequence frame ``frame`` in a cache body; KeyError when the window lacks it."""
     for f in body["frames"]:
         if int(f["frame"]) == int(frame):
             return [parse_label_line(line, where, i + 1) for i, line in enumerate(f["lines"])]

@@ -42,7 +42,7 @@ class PseudoSettings:
     real OpenCV flow tracker); ``labels_dir``: read pre-made ``plot-train label`` output instead.
     """
 
-    cache: str = "runs/label_cache"
+    cache: str | None = None  # None: WORLD/label_cache, beside the data it labels
     window_mode: str = "sequence"
     window: int = 20
     plot: dict = field(default_factory=dict)
@@ -158,6 +158,14 @@ class PlotLabelSource:
         hits = misses = 0
         t0 = time.perf_counter()
         items = list(unique.values())
+        if self.labels_dir is not None:
+            # pre-made labels: nothing to label; check every frame's file is there (fails naming it)
+            from plot_train.pseudo.prelabeled import read_prelabeled
+
+            for fid, spec in self.specs.items():
+                read_prelabeled(self.labels_dir, fid, spec)
+            return {"windows": len(items), "cache hits": 0, "labeled now": 0,
+                    "seconds": round(time.perf_counter() - t0, 1)}
         bar = None
         if progress:
             from tqdm import tqdm
@@ -191,6 +199,7 @@ def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: di
             "for KITTI, label the raw drives with `plot-train label --layout kitti-object` and train with --pseudo DIR")
     specs = synthetic_keyframe_specs(world, ids, mode=settings.window_mode, size=settings.window)
     log.info("PLOT label source: %d frames in %d windows, cache %s", len(ids),
-             len({tuple(sorted(s.identity().items())) for s in specs.values()}), settings.cache)
-    return PlotLabelSource(specs=specs, cache_dir=settings.cache, plot_config=settings.plot,
+             len({tuple(sorted(s.identity().items())) for s in specs.values()}), settings.cache or world / "label_cache")
+    cache = settings.cache if settings.cache is not None else str(world / "label_cache")
+    return PlotLabelSource(specs=specs, cache_dir=cache, plot_config=settings.plot,
                            perception=settings.perception, labels_dir=settings.labels_dir)

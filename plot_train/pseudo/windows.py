@@ -32,6 +32,9 @@ class WindowSpec:
     """Frames [start, stop) (positions in the sequence) of ``sequence`` in the dataset at ``root``.
 
     ``keyframe`` is the frame position the spec was made for (None for whole-sequence windows).
+    ``content`` fingerprints what is written at ``root`` (for a synthetic world: its ``world.json``
+    files, i.e. seed and config), so a world rewritten in place gets new cache keys instead of
+    the old world's labels.
     """
 
     layout: str
@@ -40,6 +43,7 @@ class WindowSpec:
     start: int
     stop: int
     keyframe: int | None = None
+    content: str = ""
 
     def identity(self) -> dict:
         """What names the window in a cache key (the keyframe does not: windows are shared)."""
@@ -68,6 +72,17 @@ def synthetic_world_root(object_training_dir: str | Path) -> Path | None:
     return None
 
 
+def synthetic_content_fingerprint(world: str | Path, sequence: str) -> str:
+    """SHA-256 (hex) of the world's and the sequence's ``world.json`` (what made their frames)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for p in (Path(world) / "world.json", Path(world) / "sequences" / sequence / "world.json"):
+        h.update(p.read_bytes() if p.is_file() else b"")
+        h.update(b"\0")
+    return h.hexdigest()
+
+
 def synthetic_keyframe_specs(world: str | Path, frame_ids: list[str], *, mode: str = "sequence",
                              size: int = 20, min_last: int = 5) -> dict[str, WindowSpec]:
     """frame id (object layout, e.g. '000042') -> the WindowSpec that labels it."""
@@ -78,6 +93,7 @@ def synthetic_keyframe_specs(world: str | Path, frame_ids: list[str], *, mode: s
     world = Path(world).resolve()
     mapping = object_mapping(world)
     lengths: dict[str, int] = {}
+    content: dict[str, str] = {}
     out = {}
     for fid in frame_ids:
         index = int(fid)
@@ -86,10 +102,12 @@ def synthetic_keyframe_specs(world: str | Path, frame_ids: list[str], *, mode: s
         seq, t = mapping[index]
         if seq not in lengths:
             lengths[seq] = load_truth(world, seq).frames
+            content[seq] = synthetic_content_fingerprint(world, seq)
         n = lengths[seq]
         if mode == "sequence":
-            start, stop = next((a, b) for a, b in window_spans(n, size, min_last) if a <= t < b)
+            # min_last capped at size, as `plot-train label` does, so both cut the same windows
+            start, stop = next((a, b) for a, b in window_spans(n, size, min(min_last, size)) if a <= t < b)
         else:
             start, stop = keyframe_span(n, t, size)
-        out[fid] = WindowSpec("synthetic", str(world), seq, start, stop, keyframe=t)
+        out[fid] = WindowSpec("synthetic", str(world), seq, start, stop, keyframe=t, content=content[seq])
     return out

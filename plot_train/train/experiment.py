@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from plot_train.data.atomic import atomic_write_json
+from plot_train.data.atomic import atomic_write_json, atomic_write_text
 from plot_train.pseudo.source import build_label_source
 from plot_train.report import Report
 from plot_train.train.config import TrainConfig
@@ -81,7 +81,7 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
                "raw_full": raw_res.to_json(), "trained_full": pred_res.to_json(),
                "checkpoint": str(ckpt) if ckpt else None, "val_frames": len(val_ids)}
     atomic_write_json(out / "standalone.json", numbers)
-    (out / "standalone.md").write_text(table + "\n")
+    atomic_write_text(out / "standalone.md", table + "\n")
     report.add(f"Standalone comparison ({len(val_ids)} validation frames, R40, %)", table)
     report.add_image("BEV: ground truth (black), raw PLOT labels (orange), trained detector (blue)", fig)
     if own_report:

@@ -11,7 +11,7 @@ from plot_train.train.config import TrainConfig, replace
 
 def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_from: str | Path | None = None,
         resume: str | Path | None = None, progress: bool = True):
-    """Train the detector; returns ``(module, best_or_last_checkpoint_path)``.
+    """Train the detector; returns ``(module, last_checkpoint_path)``.
 
     ``train_label_source``: frame id -> objects for training (None = the data set's label_2);
     validation always uses the real label_2. ``init_from``: a checkpoint whose weights start this
@@ -33,9 +33,11 @@ def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_
         module.load_state_dict(state)
     trainer = build_trainer(cfg, out, progress=progress)
     trainer.fit(module, datamodule=dm, ckpt_path=None if resume is None else str(resume))
+    # The last checkpoint, not the best one: "best" is picked by validation AP, and the comparisons
+    # that call this (standalone, self-training) score on those same validation frames.
     ckpt = trainer.checkpoint_callback
-    best = getattr(ckpt, "best_model_path", "") or getattr(ckpt, "last_model_path", "")
-    return module, Path(best) if best else None
+    last = getattr(ckpt, "last_model_path", "") or getattr(ckpt, "best_model_path", "")
+    return module, Path(last) if last else None
 
 
 def predict(module, cfg: TrainConfig, split: str | list[str], root: str | Path | None = None,

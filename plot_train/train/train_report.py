@@ -69,6 +69,7 @@ def write_train_report(out_dir: str | Path, config: dict, *, pseudo: str, second
     """Write OUT/report.md (and OUT/loss_curve.png) for a finished ``plot-train train`` run."""
     out = Path(out_dir)
     rep = Report(f"plot-train train --pseudo {pseudo}", out, config=config)
+    rep.started_seconds_ago(seconds)
     if label_counts:
         rep.add("PLOT labels", markdown_table(list(label_counts), [list(label_counts.values())]))
     if ap:

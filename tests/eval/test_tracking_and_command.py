@@ -101,12 +101,13 @@ def test_command_labels_and_tracking_modes(tmp_path, capsys):
     assert "AP2D" in capsys.readouterr().out
 
 
-def test_command_rejects_scoreless_predictions(tmp_path):
+def test_command_rejects_scoreless_predictions(tmp_path, capsys):
     from plot_train.cli import main
 
     _write_label_dir(tmp_path / "gt", {"000000": [obj(0, 10)]})
     _write_label_dir(tmp_path / "pred", {"000000": [obj(0, 10)]})
-    with pytest.raises(ValueError, match="score"):
-        main(["evaluate", "--gt", str(tmp_path / "gt"), "--pred", str(tmp_path / "pred")])
+    assert main(["evaluate", "--gt", str(tmp_path / "gt"), "--pred", str(tmp_path / "pred")]) == 2
+    err = capsys.readouterr().err
+    assert "plot-train evaluate: error:" in err and "score" in err and "Traceback" not in err
     assert main(["evaluate", "--gt", str(tmp_path / "gt"), "--pred", str(tmp_path / "pred"),
                  "--default-score", "1"]) == 0

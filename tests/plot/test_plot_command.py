@@ -71,7 +71,7 @@ def test_shards_split_the_windows(world, tmp_path, capsys):
     assert read_poses(out / "sequences" / "0000" / "poses.txt").shape == (12, 4, 4)
 
 
-def test_object_layout_and_bad_arguments(world, tmp_path):
+def test_object_layout_and_bad_arguments(world, tmp_path, capsys):
     from plot_train.cli import main
 
     out = tmp_path / "obj"
@@ -82,8 +82,9 @@ def test_object_layout_and_bad_arguments(world, tmp_path):
         main(["label", "--data", str(world), "--layout", "synthetic", "--out", str(out), "--shard", "3/2"])
     bad = tmp_path / "bad.yaml"
     bad.write_text("windw: 3\n")
-    with pytest.raises(ValueError, match="windw"):
-        main(["label", "--data", str(world), "--layout", "synthetic", "--out", str(out), "--config", str(bad)])
+    assert main(["label", "--data", str(world), "--layout", "synthetic", "--out", str(out), "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "plot-train label: error:" in err and "windw" in err
 
 
 def test_help_is_cheap():

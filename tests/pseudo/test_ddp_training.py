@@ -55,7 +55,5 @@ def test_two_process_ddp_training_over_the_shared_cache(world: Path, tmp_path: P
     assert "plot-train train --pseudo plot" in report and "windows labeled" in report
     entries = [json.loads(p.read_text()) for p in (tmp_path / "cache").rglob("*.json")]
     labeled = re.findall(r"PLOT labeled window (\S+ \d+-\d+) in", proc.stdout + proc.stderr)
-    pids = set(re.findall(r"PLOT labeled window .* \(pid (\d+)\)", proc.stdout + proc.stderr))
     # every training window labeled exactly once across both ranks, and each one cached
     assert labeled and len(labeled) == len(set(labeled)) == len(entries), labeled
-    assert len(pids) >= 1

@@ -61,10 +61,10 @@ def test_miss_then_hits_and_config_change_relabels(world: Path, tmp_path: Path):
     assert src.cache.stats.misses == 1 and src.cache.stats.hits == len(ids) - 1
     # the clean world's keyframe labels find its ground-truth cars
     gt = [o for o in read_label_file(world / "object" / "training" / "label_2" / f"{ids[0]}.txt") if o.type == "Car"]
-    if gt and first:
-        d = np.min(np.linalg.norm(np.array([o.location for o in first])[:, None, [0, 2]]
-                                  - np.array([o.location for o in gt])[None, :, [0, 2]], axis=-1), axis=0)
-        assert np.median(d) < 2.0
+    assert gt and first, "the tiny world's first keyframe should have cars and labels (else nothing is checked)"
+    d = np.min(np.linalg.norm(np.array([o.location for o in first])[:, None, [0, 2]]
+                              - np.array([o.location for o in gt])[None, :, [0, 2]], axis=-1), axis=0)
+    assert np.median(d) < 2.0
     # same config, fresh process state: a hit
     again = build_label_source(None, world / "object" / "training", "trainval", pseudo)
     assert _lines(again(ids[0])) == _lines(first) and again.cache.stats.misses == 0
@@ -97,5 +97,27 @@ def test_prelabeled_equals_on_the_fly(world: Path, tmp_path: Path):
     prelabeled = build_label_source(None, world / "object" / "training", "trainval",
                                     {"cache": str(tmp_path / "cache2"), "perception": PERCEPTION,
                                      "labels_dir": str(out)})
+    n_objects = 0
     for fid in sorted(on_the_fly.specs):
         assert _lines(prelabeled(fid)) == _lines(on_the_fly(fid)), fid
+        n_objects += len(on_the_fly(fid))
+    assert n_objects > 0  # equal because both are empty would prove nothing
+    # with labels_dir nothing is labeled, not even by prefetch (it only checks the files are there)
+    assert prelabeled.prefetch(progress=False)["labeled now"] == 0
+    assert not list((tmp_path / "cache2").rglob("*.json"))
+
+
+def test_rewritten_world_gets_new_window_keys(world: Path, tmp_path: Path):
+    import json
+    import shutil
+
+    copy = tmp_path / "world"
+    shutil.copytree(world, copy)
+    ids = read_split(copy / "object" / "training", "trainval")
+    before = synthetic_keyframe_specs(copy, ids)
+    assert synthetic_keyframe_specs(copy, ids) == before  # same files, same keys
+    meta = json.loads((copy / "world.json").read_text())
+    meta["seed"] += 1  # as if `plot-train synth` rewrote the folder with another seed
+    (copy / "world.json").write_text(json.dumps(meta))
+    after = synthetic_keyframe_specs(copy, ids)
+    assert all(before[f].identity() != after[f].identity() for f in ids)
