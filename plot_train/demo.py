@@ -16,7 +16,7 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
-    parser.add_argument("--quick", action="store_true", help="a smaller world and a few epochs (about 3 minutes)")
+    parser.add_argument("--quick", action="store_true", help="a smaller world: a 1-3 minute smoke run (its detector has too little data to find much)")
     parser.add_argument("--config", default=None, help="demo YAML (default configs/demo.yaml)")
     parser.add_argument("--max-epochs", type=int, default=None, help="override the training epochs")
 
@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, "trainer", max_epochs=epochs, check_val_every_n_epoch=max(1, epochs))
     report = Report("plot-train demo" + (" (quick)" if args.quick else ""), out, config={**cfg.to_dict(), "world": dict(w)})
 
-    print(f"[1/3] synthetic world -> {world_dir}")
+    print(f"[1/4] synthetic world -> {world_dir}")
     t0 = time.perf_counter()
     seed = int(w.pop("seed", 0))
     n_seq = int(w.pop("sequences"))
@@ -86,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
               obj["val"]]]))
     report.time("synthetic world", time.perf_counter() - t0)
 
-    print("[2/3] PLOT labels (sim segmenter + depth, OpenCV flow tracker) and [3/3] detector training")
+    print("[2/4] PLOT labels (sim segmenter + depth, OpenCV flow tracker), [3/4] detector training, "
+          "[4/4] raw labels vs trained detector on the validation frames")
     result = run_standalone(cfg, out, report=report)
     report.write()
     print()

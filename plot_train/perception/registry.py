@@ -365,11 +365,13 @@ def add_perception_arguments(parser) -> None:
     parser (cheap: no heavy imports). Read them back with :func:`perception_kwargs`."""
     g = parser.add_argument_group("perception backends (plot_train/perception/registry.py)")
     g.add_argument("--segmenter", choices=SEGMENTERS, default=None,
-                   help=f"2D instances; 'none' = camera motion and tracks only (default {DEFAULT_BACKENDS['segmenter']})")
+                   help="2D instances; 'none' = camera motion and tracks only (default: set by the command; "
+                        "plot-train label: --backend, the config's perception: section, else sim on a "
+                        "synthetic world and boxes/none on real data)")
     g.add_argument("--depth", choices=DEPTHS, default=None,
-                   help=f"metric depth (default {DEFAULT_BACKENDS['depth']})")
+                   help="metric depth (default: as for --segmenter; sim on a synthetic world, lidar on KITTI)")
     g.add_argument("--tracker", choices=TRACKERS, default=None,
-                   help=f"point tracker (default {DEFAULT_BACKENDS['tracker']}, needs no weights)")
+                   help="point tracker (default: as for --segmenter; flow, which needs no weights, on real data)")
     g.add_argument("--weights", default=None, metavar="DIR",
                    help="local weights folder: DIR/grounding-dino/, DIR/sam/, DIR/depth/, DIR/unidepth/, "
                         "DIR/moge/model.pt, DIR/cotracker3.pth, DIR/alltracker.pth")
