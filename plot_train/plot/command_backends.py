@@ -90,7 +90,7 @@ def _check(kw: dict, *, world: Path | None, layout: str, has_boxes: bool) -> Non
     names = {p: kw[p] for p in PARTS}
     if layout == "video" and names["depth"] not in MONOCULAR_DEPTHS:
         raise SystemExit(f"plot-train label: video needs --depth {'|'.join(MONOCULAR_DEPTHS)} (no LiDAR; "
-                         f"got --depth {names['depth']})")
+                         f"got --depth {names['depth']}, the default of real data when no depth is given)")
     if world is None:
         sims = [f"--{p} sim" for p, n in names.items() if n == "sim"]
         if sims:
