@@ -20,15 +20,12 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
     from pathlib import Path
 
-    import lightning as L
-
     from plot_train.data.kitti.labels import write_label_file
     from plot_train.train.command_train import _devices
     from plot_train.train.config import TrainConfig, load_config, replace
-    from plot_train.train.datamodule import KittiDataModule
-    from plot_train.train.lightning_module import MonoDETRModule
+    from plot_train.train.runner import load_module, predict
 
-    module = MonoDETRModule.load_from_checkpoint(args.ckpt, map_location="cpu")
+    module = load_module(args.ckpt)
     cfg = load_config(args.config) if args.config else TrainConfig()
     cfg = dataclasses.replace(cfg, model=module.hparams.model_config)
     res = cfg.data.resolution
@@ -36,15 +33,12 @@ def run(args: argparse.Namespace) -> int:
         saved = Path(args.ckpt).resolve().parent.parent / "config.yaml"
         if saved.is_file():
             res = load_config(saved).data.resolution
-    cfg = replace(cfg, "data", root=args.data, val_split=args.split, batch_size=args.batch_size, num_workers=0,
-                  resolution=res, classes=tuple(module.classes))
-    dm = KittiDataModule(cfg=cfg)
-    trainer = L.Trainer(accelerator=args.accelerator, devices=_devices(args.devices), logger=False,
-                        enable_progress_bar=False, enable_checkpointing=False)
-    trainer.predict(module, datamodule=dm, return_predictions=False)
+    cfg = replace(cfg, "data", resolution=res, classes=tuple(module.classes))
+    predictions = predict(module, cfg, args.split, root=args.data, batch_size=args.batch_size,
+                          accelerator=args.accelerator, devices=_devices(args.devices))
     out = Path(args.out) / "data"
     out.mkdir(parents=True, exist_ok=True)
-    for fid in dm.val_dataset.ids:
-        write_label_file(out / f"{fid}.txt", module.predictions.get(fid, []))
-    print(f"wrote {len(dm.val_dataset.ids)} label files to {out}")
+    for fid, objects in predictions.items():
+        write_label_file(out / f"{fid}.txt", objects)
+    print(f"wrote {len(predictions)} label files to {out}")
     return 0

@@ -129,9 +129,10 @@ def run(args: argparse.Namespace) -> int:
     trainer.fit(module, datamodule=dm, ckpt_path=args.resume)
     seconds = time.perf_counter() - t0
     if trainer.is_global_zero:
+        from plot_train.train.callbacks import KittiAPCallback
         from plot_train.train.train_report import write_train_report
 
-        ap_cb = next((c for c in trainer.callbacks if hasattr(c, "last") and isinstance(c.last, dict)), None)
+        ap_cb = next((c for c in trainer.callbacks if isinstance(c, KittiAPCallback)), None)
         ckpt = trainer.checkpoint_callback
         best = (getattr(ckpt, "best_model_path", "") or getattr(ckpt, "last_model_path", "")) if ckpt else ""
         counts = None

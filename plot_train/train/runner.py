@@ -41,7 +41,8 @@ def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_
 
 
 def predict(module, cfg: TrainConfig, split: str | list[str], root: str | Path | None = None,
-            batch_size: int | None = None) -> dict[str, list[KittiObject]]:
+            batch_size: int | None = None, accelerator: str = "auto",
+            devices: int | str = 1) -> dict[str, list[KittiObject]]:
     """KITTI objects per frame id of ``split`` (a split name or a list of ids) from ``module``."""
     import lightning as L
 
@@ -56,17 +57,11 @@ def predict(module, cfg: TrainConfig, split: str | list[str], root: str | Path |
     dm.setup("predict")
     if isinstance(split, list):
         dm.val_dataset.ids = list(split)
-    trainer = L.Trainer(accelerator="cpu" if not _cuda() else "auto", devices=1, logger=False,
+    trainer = L.Trainer(accelerator=accelerator, devices=devices, logger=False,
                         enable_progress_bar=False, enable_checkpointing=False)
     module.predictions = {}
     trainer.predict(module, datamodule=dm, return_predictions=False)
     return {fid: module.predictions.get(fid, []) for fid in dm.val_dataset.ids}
-
-
-def _cuda() -> bool:
-    import torch
-
-    return torch.cuda.is_available()
 
 
 def load_module(ckpt: str | Path):

@@ -111,8 +111,8 @@ def merge_predictions(source: PlotLabelSource, predictions: dict[str, list[Kitti
         frames = {}
         for fid in fids:
             t = source.specs[fid].keyframe
-            entry = next(f for f in body["frames"] if int(f["frame"]) == int(t))
             pos = [int(f["frame"]) for f in body["frames"]].index(int(t))
+            entry = body["frames"][pos]
             T = np.asarray(body["cam_to_ref"][pos], float)
             frames[fid] = (body_frame_objects(body, t), entry["flags"], predictions.get(fid, []), T)
         merged.update(merge_window(frames, rule, stats))
