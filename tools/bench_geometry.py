@@ -37,7 +37,7 @@ def main() -> int:
     import numpy as np
 
     from plot_train.geometry.boxes import box2d_from_corners, box7_corners
-    from plot_train.geometry.registration import ransac_umeyama, umeyama
+    from plot_train.geometry.registration import ransac_umeyama, ransac_umeyama_batch, umeyama
     from plot_train.geometry.rotations import random_rotation
 
     rng = np.random.default_rng(0)
@@ -57,6 +57,26 @@ def main() -> int:
             agree = float((reg.inliers == ~out).mean())
             rows.append((f"umeyama {kind}", n, t_u, ""))
             rows.append((f"ransac_umeyama {kind}, 200 hyp.", n, t_r, f"inlier mask agrees on {agree:.1%}"))
+    # PLOT's object registrations: 12 frame pairs of one track registered to one reference
+    # (300 tracked points, 60 hypotheses, threshold 0.25 m), pair by pair vs batched
+    pairs = []
+    for _ in range(12):
+        R = random_rotation(rng)
+        src = rng.normal(size=(300, 3)) * [1.8, 0.7, 0.9] + [2.0, 1.2, 15.0]
+        dst = src @ R.T + [0.3, 0.0, 0.8] + rng.normal(scale=0.05, size=src.shape)
+        dst[:60] += rng.uniform(0.5, 3.0, size=(60, 3))
+        pairs.append((src, dst))
+    seeds = list(range(len(pairs)))
+    t_loop = _median_ms(lambda: [ransac_umeyama(a, b, threshold=0.25, iterations=60, seed=sd)
+                                 for (a, b), sd in zip(pairs, seeds)], args.repeats)
+    t_batch = _median_ms(lambda: ransac_umeyama_batch(pairs, threshold=0.25, iterations=60, seeds=seeds),
+                         args.repeats)
+    same = all(np.array_equal(x.inliers, y.inliers) for x, y in zip(
+        [ransac_umeyama(a, b, threshold=0.25, iterations=60, seed=sd) for (a, b), sd in zip(pairs, seeds)],
+        ransac_umeyama_batch(pairs, threshold=0.25, iterations=60, seeds=seeds)))
+    rows.append(("12 x ransac_umeyama SE(3), 60 hyp., pair by pair", 300, t_loop, ""))
+    rows.append(("ransac_umeyama_batch of the same 12 pairs", 300, t_batch,
+                 f"{t_loop[0] / t_batch[0]:.2f}x faster (wall); inlier masks {'identical' if same else 'DIFFER'}"))
     K = np.array([[707.0, 0, 604.0], [0, 707.0, 180.0], [0, 0, 1]])
     boxes = np.c_[rng.uniform(-20, 20, (10000, 1)), np.full((10000, 1), 1.6), rng.uniform(2, 60, (10000, 1)),
                   np.tile([1.5, 1.7, 4.0], (10000, 1)), rng.uniform(-np.pi, np.pi, (10000, 1))]

@@ -105,6 +105,14 @@ def _prepare(src, dst, weights) -> tuple[np.ndarray, np.ndarray, np.ndarray, str
     return src, dst, w, ""
 
 
+def _det3(M: np.ndarray) -> np.ndarray:
+    """Determinant of (..., 3, 3) matrices by cofactors: np.linalg.det's LU costs more than the
+    fit itself on one 3x3 (only its sign is used here, on orthogonal U and V)."""
+    return (M[..., 0, 0] * (M[..., 1, 1] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 1])
+            - M[..., 0, 1] * (M[..., 1, 0] * M[..., 2, 2] - M[..., 1, 2] * M[..., 2, 0])
+            + M[..., 0, 2] * (M[..., 1, 0] * M[..., 2, 1] - M[..., 1, 1] * M[..., 2, 0]))
+
+
 def _fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool) -> Registration:
     """Weighted Umeyama on prepared arrays (invalid rows already carry weight 0)."""
     used = int(np.count_nonzero(w > 0))
@@ -127,7 +135,7 @@ def _fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool) -> R
     U, S, Vt = np.linalg.svd(cross)
     if S[0] <= 0 or S[1] <= (COLLINEAR_TOL**2) * S[0]:
         return Registration.failure("coincident or collinear destination points")
-    d = 1.0 if np.linalg.det(U) * np.linalg.det(Vt) >= 0 else -1.0
+    d = 1.0 if _det3(U) * _det3(Vt) >= 0 else -1.0
     D = np.array([1.0, 1.0, d])
     R = (U * D) @ Vt
     scale = float((S * D).sum() / ev.sum()) if with_scale else 1.0
@@ -176,7 +184,7 @@ def _fit_triplets(S: np.ndarray, D: np.ndarray, with_scale: bool):
     dc = D - mu_d[:, None]
     cross = np.einsum("kni,knj->kij", dc, sc) / 3.0
     U, sv, Vt = np.linalg.svd(cross)
-    d = np.where(np.linalg.det(U) * np.linalg.det(Vt) >= 0, 1.0, -1.0)
+    d = np.where(_det3(U) * _det3(Vt) >= 0, 1.0, -1.0)
     Dg = np.ones_like(sv)
     Dg[:, 2] = d
     R = (U * Dg[:, None, :]) @ Vt
@@ -184,7 +192,11 @@ def _fit_triplets(S: np.ndarray, D: np.ndarray, with_scale: bool):
 
     def tri_ok(P):
         e1, e2 = P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]
-        area2 = np.linalg.norm(np.cross(e1, e2), axis=1)
+        # |e1 x e2| written out: np.cross / np.linalg.norm wrappers cost more than the arithmetic
+        cx = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+        cy = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+        cz = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
         edge2 = np.maximum(np.einsum("ki,ki->k", e1, e1), np.einsum("ki,ki->k", e2, e2))
         return area2 > COLLINEAR_TOL * np.maximum(edge2, COINCIDENT_TOL)
 
@@ -311,3 +323,167 @@ def ransac_umeyama(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None 
     reg.rmse = float(np.sqrt((wi * np.einsum("ij,ij->i", res, res)).sum() / wi.sum()))
     reg.inliers = mask
     return reg
+
+
+def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool):
+    """:func:`_fit` on B problems at once: (B, N, 3) points, (B, N) weights (padding has weight 0).
+
+    Returns R (B, 3, 3), t (B, 3), scale (B,), ok (B,), with the same degeneracy tests as
+    :func:`_fit` (a failed problem keeps the identity).
+    """
+    B = src.shape[0]
+    used = np.count_nonzero(w > 0, axis=1)
+    W = np.where(used > 0, w.sum(1), 1.0)
+    # stacked matmuls throughout: einsum's generic loops are several times slower on these shapes
+    mu_s = (w[:, None, :] @ src)[:, 0] / W[:, None]
+    mu_d = (w[:, None, :] @ dst)[:, 0] / W[:, None]
+    sc = src - mu_s[:, None]
+    dc = dst - mu_d[:, None]
+    wsc_t = (sc * w[..., None]).transpose(0, 2, 1)
+    cov_src = (wsc_t @ sc) / W[:, None, None]
+    cross = ((dc * w[..., None]).transpose(0, 2, 1) @ sc) / W[:, None, None]
+    # one overflowing problem must fail alone (as in _fit), not raise LinAlgError for the stack
+    finite = np.isfinite(cov_src).all((1, 2)) & np.isfinite(cross).all((1, 2))
+    cov_src[~finite] = 0.0
+    cross[~finite] = 0.0
+    ev = np.linalg.eigvalsh(cov_src)[:, ::-1]
+    U, S, Vt = np.linalg.svd(cross)
+    ok = finite & (used >= 3) & (ev[:, 0] > COINCIDENT_TOL**2)
+    ok &= ev[:, 1] > (COLLINEAR_TOL**2) * ev[:, 0]
+    ok &= (S[:, 0] > 0) & (S[:, 1] > (COLLINEAR_TOL**2) * S[:, 0])
+    D = np.ones((B, 3))
+    D[:, 2] = np.where(_det3(U) * _det3(Vt) >= 0, 1.0, -1.0)
+    R = (U * D[:, None, :]) @ Vt
+    if with_scale:
+        scale = (S * D).sum(1) / np.where(ev.sum(1) > 0, ev.sum(1), 1.0)
+        ok &= np.isfinite(scale) & (scale > 0)
+    else:
+        scale = np.ones(B)
+    scale = np.where(ok, scale, 1.0)
+    R = np.where(ok[:, None, None], R, np.eye(3))
+    t = np.where(ok[:, None], mu_d - scale[:, None] * (R @ mu_s[..., None])[..., 0], 0.0)
+    return R, t, scale, ok
+
+
+def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale: bool = False,
+                         threshold: float = 0.3, iterations: int = 200, seeds: list[int] | None = None,
+                         min_inliers: int = 3) -> list[Registration]:
+    """:func:`ransac_umeyama` on many (src, dst) pairs at once, one seed per pair.
+
+    Same steps, conventions and failure values as :func:`ransac_umeyama` (unweighted: every
+    finite row takes part), and the same random draws for the same seed, so the results agree
+    with calling it pair by pair up to the rounding of the stacked refits (an inlier within
+    rounding of the threshold may flip; which pairs share a batch can matter at that level).
+    ``seeds`` defaults to 0, 1, ..., B - 1. The hypotheses of all pairs are fitted, ranked and refitted in a few
+    stacked array operations: for PLOT's 8-20 object registrations per reference frame this is
+    several times faster than a Python loop over ~60 small NumPy calls each (docs/bench/plot.md).
+    """
+    B = len(pairs)
+    seeds = list(range(B)) if seeds is None else list(seeds)
+    if len(seeds) != B:
+        raise ValueError(f"seeds: expected {B} seeds, one per pair, got {len(seeds)}")
+    out: list[Registration | None] = [None] * B
+    bad_threshold = not (threshold > 0 and np.isfinite(threshold))
+    min_inliers = max(3, int(min_inliers))
+    th2 = float(threshold) ** 2 if not bad_threshold else 0.0
+    K = max(1, int(iterations))
+    live = []  # (b, n_all, idx, p_all, q_all, p, q, samples, sub)
+    for b, (src, dst) in enumerate(pairs):
+        src, dst, w, err = _prepare(src, dst, None)
+        if err:
+            out[b] = Registration.failure(err)
+            continue
+        idx = np.flatnonzero(w > 0)
+        n = idx.size
+        if n < 3:
+            out[b] = Registration.failure(f"fewer than 3 points with positive weight (got {n})",
+                                          inliers=np.zeros(src.shape[0], dtype=bool))
+            continue
+        if bad_threshold:  # checked where ransac_umeyama checks it, so the reasons agree
+            out[b] = Registration.failure(f"threshold must be a positive number of metres, got {threshold}")
+            continue
+        p_all, q_all = src[idx], dst[idx]
+        p, q = p_all - p_all.mean(0), q_all - q_all.mean(0)
+        rng = np.random.default_rng(seeds[b])
+        samples = _draw_triplets(rng, n, K)
+        sub = np.sort(rng.choice(n, _SCORE_POINTS, replace=False)) if n > _SCORE_POINTS else np.arange(n)
+        live.append((b, src.shape[0], idx, p_all, q_all, p, q, samples, sub))
+    if not live:
+        return out  # type: ignore[return-value]
+    L = len(live)
+    N = max(len(e[2]) for e in live)
+    M = max(len(e[8]) for e in live)
+    P = np.zeros((L, N, 3))
+    Q = np.zeros((L, N, 3))
+    Pa = np.zeros((L, N, 3))
+    Qa = np.zeros((L, N, 3))
+    usable = np.zeros((L, N), bool)
+    S3 = np.empty((L, K, 3, 3))
+    D3 = np.empty((L, K, 3, 3))
+    Fp = np.zeros((L, M, 18))
+    for i, (_, _, idx, p_all, q_all, p, q, samples, sub) in enumerate(live):
+        n = len(idx)
+        P[i, :n], Q[i, :n], Pa[i, :n], Qa[i, :n] = p, q, p_all, q_all
+        usable[i, :n] = True
+        S3[i], D3[i] = p[samples], q[samples]
+        Fp[i, :len(sub)] = _point_features(p[sub], q[sub])
+    R, t, s, good = _fit_triplets(S3.reshape(L * K, 3, 3), D3.reshape(L * K, 3, 3), with_scale)
+    Fh = _hypothesis_features(R, t, s).reshape(L, K, 18)
+    good = good.reshape(L, K)
+    # ranked pair by pair in the same BLAS-threshold-sized blocks as ransac_umeyama (see _BLOCK)
+    cost = np.empty((L, K))
+    ones = np.ones(M)
+    for i, e in enumerate(live):
+        m = len(e[8])
+        rows = max(1, _BLOCK // m)
+        fp = Fp[i, :m]
+        for k0 in range(0, K, rows):
+            r2 = Fh[i, k0:k0 + rows] @ fp.T
+            np.clip(r2, 0.0, th2, out=r2)
+            cost[i, k0:k0 + rows] = r2 @ ones[:m]  # a dot, as ransac_umeyama's r2 @ w_s: same rounding
+    cost[~good] = np.inf
+    best = np.argmin(cost, axis=1)
+    Rb = R.reshape(L, K, 3, 3)[np.arange(L), best]
+    tb = t.reshape(L, K, 3)[np.arange(L), best]
+    sb = s.reshape(L, K)[np.arange(L), best]
+    res = Q - (sb[:, None, None] * (P @ Rb.transpose(0, 2, 1)) + tb[:, None])
+    inl = ((res * res).sum(2) < th2) & usable
+
+    have = np.zeros(L, bool)  # a refit succeeded at least once
+    regR, regt, regs = np.tile(np.eye(3), (L, 1, 1)), np.zeros((L, 3)), np.ones(L)
+    active = good.any(1)
+    for _ in range(5):
+        act = active & (inl.sum(1) >= 3)
+        if not act.any():
+            break
+        cR, ct, cs, cok = _fit_batch(Pa, Qa, inl.astype(float), with_scale)
+        upd = act & cok
+        regR[upd], regt[upd], regs[upd] = cR[upd], ct[upd], cs[upd]
+        have |= upd
+        res = Qa - (regs[:, None, None] * (Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
+        new_inl = ((res * res).sum(2) < th2) & usable
+        changed = (new_inl != inl).any(1)
+        inl = np.where((upd & changed)[:, None], new_inl, inl)
+        active = upd & changed
+    res = Qa - (regs[:, None, None] * (Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
+    r2_final = (res * res).sum(2)
+    for i, (b, n_all, idx, *_rest) in enumerate(live):
+        n = len(idx)
+        mask = np.zeros(n_all, dtype=bool)
+        if not good[i].any():
+            out[b] = Registration.failure("every sampled triplet was degenerate (coincident or collinear points)",
+                                          inliers=mask)
+            continue
+        li = inl[i, :n]
+        mask[idx[li]] = True
+        count = int(np.count_nonzero(li))
+        if not have[i]:
+            out[b] = Registration.failure(
+                f"no non-degenerate refit on the best hypothesis' {count} inliers", inliers=mask)
+        elif count < min_inliers:
+            out[b] = Registration.failure(f"only {count} inliers (< min_inliers={min_inliers})", inliers=mask)
+        else:
+            rmse = float(np.sqrt(r2_final[i, :n][li].mean()))
+            out[b] = Registration(R=regR[i].copy(), t=regt[i].copy(), scale=float(regs[i]), ok=True, reason="",
+                                  inliers=mask, rmse=rmse)
+    return out  # type: ignore[return-value]

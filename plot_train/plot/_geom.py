@@ -16,7 +16,7 @@ from plot_train.geometry.boxes import ry_to_alpha as _ry_to_alpha
 from plot_train.geometry.camera import backproject as _backproject
 from plot_train.geometry.camera import project_points
 from plot_train.geometry.pca import pca_yaw as _pca_yaw
-from plot_train.geometry.registration import Registration, ransac_umeyama  # noqa: F401  (re-exported)
+from plot_train.geometry.registration import Registration, ransac_umeyama, ransac_umeyama_batch  # noqa: F401
 from plot_train.geometry.rotations import matrix_to_yaw as _matrix_to_yaw
 from plot_train.geometry.rotations import wrap_angle as _wrap_angle
 from plot_train.geometry.rotations import yaw_to_matrix  # noqa: F401  (re-exported)

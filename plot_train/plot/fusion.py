@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plot_train.plot import _geom as G
-from plot_train.plot.motion import ObjectPoints, register_object
+from plot_train.plot.motion import ObjectPoints, register_object_pairs
 
 REF_PROBE_FRAMES = 8  # frames on which the reference candidates are compared
 
@@ -159,24 +159,36 @@ def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: lis
     richest = max(obs_frames, key=lambda t: len(frame_points.get(t, ())))
     if richest not in cand:
         cand.append(richest)
+    # each (t, r) pair is registered once: the final pass over the whole span reuses the probes
+    # of the chosen reference (same seed per pair: the result of recomputing it, up to rounding)
+    pair_cache: dict[tuple[int, int], tuple[object | None, float]] = {}
+    failed_cost = 2 * cfg.object_ransac_threshold
+
     def registrations(r: int, frames: list[int]):
-        regs, cost = {}, 0.0
+        """Registrations t -> r of ``frames`` (failed ones left out) and their mean cost (m)."""
+        todo = []
         for t in frames:
+            if (t, r) in pair_cache:
+                continue
             if cam_to_ref is not None and cfg.static_ego_registration and t != r:
                 ego = ego_consistent(op, t, r, cam_to_ref, cfg.object_ransac_threshold, cfg.object_min_common,
                                      cfg.ego_relative_gate)
                 if ego is not None:
-                    regs[t] = _Fixed(ego[0], ego[1])
-                    cost += ego[1]
+                    pair_cache[(t, r)] = (_Fixed(ego[0], ego[1]), float(ego[1]))
                     continue
-            reg = register_object(op, t, r, with_scale=cfg.with_scale, threshold=cfg.object_ransac_threshold,
-                                  iterations=cfg.object_ransac_iterations, min_common=cfg.object_min_common,
-                                  seed=seed + 31 * t + r, yaw_only=cfg.object_yaw_only)
-            if reg.ok:
+            todo.append(t)
+        found = register_object_pairs(op, [(t, r) for t in todo], [seed + 31 * t + r for t in todo],
+                                      with_scale=cfg.with_scale, threshold=cfg.object_ransac_threshold,
+                                      iterations=cfg.object_ransac_iterations, min_common=cfg.object_min_common,
+                                      yaw_only=cfg.object_yaw_only)
+        for t, reg in zip(todo, found):
+            pair_cache[(t, r)] = (reg, float(reg.rmse)) if reg.ok else (None, failed_cost)
+        regs, cost = {}, 0.0
+        for t in frames:
+            reg, c = pair_cache[(t, r)]
+            if reg is not None:
                 regs[t] = reg
-                cost += float(reg.rmse)
-            else:
-                cost += 2 * cfg.object_ransac_threshold
+            cost += c
         return regs, cost / max(1, len(frames))
 
     # the reference is chosen on at most REF_PROBE_FRAMES frames spread over the span (cheap), then

@@ -63,23 +63,32 @@ def object_points(track_query_idx: np.ndarray, xy: np.ndarray, vis: np.ndarray, 
     return ObjectPoints(pts, valid)
 
 
-def register_object(op: ObjectPoints, t: int, r: int, *, with_scale: bool, threshold: float,
-                    iterations: int, min_common: int, seed: int, yaw_only: bool = False):
-    """Eq. 6: registration of the object's points from camera t to camera r (identity for t == r).
+def register_object_pairs(op: ObjectPoints, pairs: list[tuple[int, int]], seeds: list[int], *, with_scale: bool,
+                          threshold: float, iterations: int, min_common: int, yaw_only: bool = False) -> list:
+    """Eq. 6: registrations of one object's tracked points from camera t to camera r, per pair.
 
-    ``yaw_only``: keep only the rotation about camera y (see ``_to_yaw_only``).
+    The identity for t == r; a failed (ok=False) identity where the two frames share fewer than
+    ``min_common`` valid points; else RANSAC-Umeyama (threshold in metres, ``seeds[i]`` for pair
+    i), all pairs batched in one ``ransac_umeyama_batch`` call. ``yaw_only``: keep only the
+    rotation about camera y (see ``_to_yaw_only``).
     """
-    if t == r:
-        return G.identity_ok()
-    common = op.valid[t] & op.valid[r]
-    if common.sum() < max(3, min_common):
-        return G.identity_registration(f"only {int(common.sum())} tracked points shared by frames {t} and {r}")
-    src, dst = op.points[t][common], op.points[r][common]
-    reg = G.ransac_umeyama(src, dst, with_scale=with_scale, threshold=threshold, iterations=iterations, seed=seed,
-                           min_inliers=max(3, min_common // 2))
-    if reg.ok and yaw_only:
-        reg = _to_yaw_only(reg, src, dst)
-    return reg
+    out: list = [None] * len(pairs)
+    todo, data = [], []
+    for i, (t, r) in enumerate(pairs):
+        if t == r:
+            out[i] = G.identity_ok()
+            continue
+        common = op.valid[t] & op.valid[r]
+        if common.sum() < max(3, min_common):
+            out[i] = G.identity_registration(f"only {int(common.sum())} tracked points shared by frames {t} and {r}")
+            continue
+        todo.append(i)
+        data.append((op.points[t][common], op.points[r][common]))
+    regs = G.ransac_umeyama_batch(data, with_scale=with_scale, threshold=threshold, iterations=iterations,
+                                  seeds=[seeds[i] for i in todo], min_inliers=max(3, min_common // 2)) if todo else []
+    for i, (src, dst), reg in zip(todo, data, regs):
+        out[i] = _to_yaw_only(reg, src, dst) if reg.ok and yaw_only else reg
+    return out
 
 
 class _YawReg:

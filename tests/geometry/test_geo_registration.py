@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plot_train.geometry.registration import Registration, ransac_umeyama, umeyama
+from plot_train.geometry.registration import Registration, ransac_umeyama, ransac_umeyama_batch, umeyama
 from plot_train.geometry.rotations import random_rotation, rotation_angle
 
 
@@ -167,6 +167,62 @@ def test_ransac_all_degenerate_samples():
     src = np.outer(np.arange(20.0), [1, 0, 0])
     reg = ransac_umeyama(src, src + 1.0)
     assert not reg.ok and reg.inliers is not None and not reg.inliers.any()
+
+
+def _batch_problem(rng, kind: str, with_scale: bool):
+    """One (src, dst) pair of a given kind: outliers, too few points, collinear, NaN rows, huge."""
+    n = {"few": 2, "huge": 2300}.get(kind, int(rng.integers(8, 400)))
+    src, dst, *_ = _scene(int(rng.integers(0, 10**6)), n=n, with_scale=with_scale, noise=0.02)
+    dst = dst.copy()
+    if kind == "outliers":
+        k = int(0.4 * n)
+        dst[:k] += rng.uniform(0.5, 3.0, size=(k, 3))
+    elif kind == "collinear":
+        src = np.outer(np.arange(float(n)), [1.0, 0.2, 0.0])
+        dst = src + 1.0
+    elif kind == "nan":
+        src = src.copy()
+        src[::3] = np.nan
+    return src, dst
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 100_000), st.booleans(),
+       st.lists(st.sampled_from(["outliers", "clean", "few", "collinear", "nan", "huge"]), min_size=1, max_size=7))
+def test_ransac_batch_equals_ransac_pair_by_pair(seed, with_scale, kinds):
+    rng = np.random.default_rng(seed)
+    pairs = [_batch_problem(rng, k, with_scale) for k in kinds]
+    seeds = [seed + 7 * i for i in range(len(pairs))]
+    batch = ransac_umeyama_batch(pairs, with_scale=with_scale, threshold=0.2, iterations=60, seeds=seeds,
+                                 min_inliers=4)
+    assert len(batch) == len(pairs)
+    for (src, dst), sd, got in zip(pairs, seeds, batch):
+        want = ransac_umeyama(src, dst, with_scale=with_scale, threshold=0.2, iterations=60, seed=sd, min_inliers=4)
+        assert got.ok == want.ok and got.reason == want.reason
+        assert (got.inliers is None) == (want.inliers is None)
+        if want.inliers is not None:
+            assert np.array_equal(got.inliers, want.inliers)
+        np.testing.assert_allclose(got.matrix(), want.matrix(), atol=1e-9)
+        assert got.rmse == pytest.approx(want.rmse, rel=1e-9, abs=1e-12) or (got.rmse == want.rmse == float("inf"))
+
+
+def test_ransac_batch_argument_errors_and_failures_match_the_pair_function():
+    src, dst, *_ = _scene(3, n=20)
+    with pytest.raises(ValueError, match="seeds"):
+        ransac_umeyama_batch([(src, dst)], seeds=[1, 2])
+    assert ransac_umeyama_batch([]) == []
+    few = (src[:2], dst[:2])
+    wrong_shape = (src[:, :2], dst[:, :2])
+    for kwargs in ({"threshold": 0.0}, {"threshold": 0.2, "min_inliers": 25}, {"threshold": 0.2}):
+        pairs = [(src, dst), few, wrong_shape, (src.copy(), dst.copy())]
+        batch = ransac_umeyama_batch(pairs, seeds=[4, 5, 6, 7], **kwargs)
+        assert len({id(r) for r in batch}) == len(batch)  # no shared failure objects
+        for (a, b), sd, got in zip(pairs, [4, 5, 6, 7], batch):
+            want = ransac_umeyama(a, b, seed=sd, **kwargs)
+            assert (got.ok, got.reason) == (want.ok, want.reason)
+            assert (got.inliers is None) == (want.inliers is None)
+            if want.inliers is not None:
+                assert np.array_equal(got.inliers, want.inliers)
 
 
 def test_registration_failure_value():

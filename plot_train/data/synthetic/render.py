@@ -10,18 +10,19 @@ Convention:
 Moving objects: a RaycastingScene is static once built, so every frame builds a new one from
 the pre-built static arrays plus the objects' meshes posed for that frame (one geometry; the
 hit primitive id indexes per-face tables of colour, texture, uv and instance). Building the BVH
-costs a few ms per frame next to ~50-100 ms of ray casting at 1242 x 375 (docs/bench/synthetic.md).
+costs a few ms per frame next to ~55 ms of ray casting at 1242 x 375 (docs/bench/synthetic.md).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from plot_train.data.synthetic import shapes as S
 from plot_train.data.synthetic.scenery import build_scenery
-from plot_train.data.synthetic.textures import TEXEL_SIZE, make_atlas, sample_bilinear
+from plot_train.data.synthetic.textures import TEXEL_SIZE, make_atlas, sample_strip, wrapped_strip
 from plot_train.data.synthetic.world import World, yaw_matrix
 
 SUN = np.array([-0.45, -0.8, 0.4]) / np.linalg.norm([-0.45, -0.8, 0.4])  # towards the sun (y down)
@@ -37,6 +38,26 @@ class RenderResult:
     instance: np.ndarray
 
 
+@dataclass
+class _Scratch:
+    """Work planes of one resolution, reused from frame to frame (never handed out)."""
+
+    rays: np.ndarray  # (N, 6) float32 origin + direction
+    miss: np.ndarray  # (N,) bool
+    prim: np.ndarray  # (N,) intp, hit face id (n_faces for a miss)
+    table: np.ndarray  # (10, N) float32, the face table gathered per pixel
+    u: np.ndarray  # (N,) float32
+    v: np.ndarray
+    tmp: np.ndarray
+    fog: np.ndarray
+
+    @classmethod
+    def allocate(cls, n: int) -> _Scratch:
+        f = lambda: np.empty(n, np.float32)  # noqa: E731
+        return cls(np.empty((n, 6), np.float32), np.empty(n, bool), np.empty(n, np.intp),
+                   np.empty((10, n), np.float32), f(), f(), f(), f())
+
+
 def pixel_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
     """(H * W, 3) float32 camera-frame ray directions K^-1 (u, v, 1), row-major over (v, u)."""
     u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
@@ -45,7 +66,10 @@ def pixel_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
 
 
 class Renderer:
-    """Renders the frames of one ``World`` at ``world.config``'s resolution and intrinsics."""
+    """Renders the frames of one ``World`` at ``world.config``'s resolution and intrinsics.
+
+    One frame at a time: ``render`` reuses work planes between calls (not thread-safe).
+    """
 
     def __init__(self, world: World, threads: int | None = None):
         import open3d as o3d  # heavy: imported only when rendering
@@ -62,8 +86,10 @@ class Renderer:
             (1, self.width, 1), np.float32)
         self._fog_colour = np.array([0.7, 0.75, 0.8], np.float32)
         self._sky_planes = [np.ascontiguousarray(self._sky[..., c].reshape(-1)) for c in range(3)]
-        self._rays: np.ndarray | None = None  # reused ray buffer (H * W, 6)
+        self._work: _Scratch | None = None
+        self._dirs_c3 = self.dirs.reshape(-1, 1, 3)  # cv2.transform's (N, 1, 3-channel) view
         self.atlas = make_atlas(world.scenery_seed)
+        self._strip = wrapped_strip(self.atlas)
         static = build_scenery(world)
         self.static = static
         self.static_inst = np.zeros(len(static.faces), np.uint16)
@@ -140,13 +166,19 @@ class Renderer:
 
     # ---------------------------------------------------------------- render
     def render(self, t: int) -> RenderResult:
-        """RGB, depth and instances of frame ``t``."""
+        """RGB, depth and instances of frame ``t``.
+
+        Every step works on whole (H * W) planes: a miss (sky) reads an all-zero extra row
+        of the face table, and is painted with the sky at the end. Dense planes cost fewer
+        passes than compacting the hits and scattering them back (docs/bench/synthetic.md).
+        """
         o3d = self._o3d
         H, W = self.height, self.width
         c2w = self.world.cam_to_world[t]
         R = c2w[:3, :3].astype(np.float32)
         origin = c2w[:3, 3].astype(np.float32)
         verts, faces, inst_face, tab = self._frame_tables(t)
+        n_faces = len(faces)
         # flat two-sided Lambert per face: |n . sun| with n turned towards the camera
         tri = verts[faces]
         nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -154,40 +186,56 @@ class Renderer:
         towards = np.einsum("ij,ij->i", nrm, origin - tri[:, 0]) >= 0
         ndl = np.where(towards, 1.0, -1.0) * (nrm @ SUN.astype(np.float32))
         shade = (AMBIENT + (1 - AMBIENT) * np.clip(ndl, 0.0, 1.0)).astype(np.float32)
-        tab = np.ascontiguousarray(tab.T)  # (10, F): gathered rows come out contiguous
-        tab[6:9] *= shade[None]
+        table = np.zeros((10, n_faces + 1), np.float32)  # (10, F + 1): gathered rows come out contiguous
+        table[:, :n_faces] = tab.T
+        table[6:9, :n_faces] *= shade[None]
+        inst_table = np.zeros(n_faces + 1, np.uint16)
+        inst_table[:n_faces] = inst_face
 
         scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
         scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(faces))
-        if self._rays is None:
-            self._rays = np.empty((H * W, 6), np.float32)
-        np.matmul(self.dirs, R.T, out=self._rays[:, 3:])
-        self._rays[:, :3] = origin
-        hit = scene.cast_rays(o3d.core.Tensor.from_numpy(self._rays), nthreads=self.threads)
-        t_hit = hit["t_hit"].numpy()
-        ok = np.isfinite(t_hit)
-        depth = np.where(ok, t_hit, np.float32(0.0)).astype(np.float32)
-        okidx = np.flatnonzero(ok)
-        prim = hit["primitive_ids"].numpy()[okidx].astype(np.int64)
-        instance = np.zeros(H * W, np.uint16)
-        instance[okidx] = inst_face[prim]
+        w = self._scratch()
+        w.rays[:, 3:] = cv2.transform(self._dirs_c3, R).reshape(-1, 3)
+        w.rays[:, :3] = origin
+        hit = scene.cast_rays(o3d.core.Tensor.from_numpy(w.rays), nthreads=self.threads)
+        depth = hit["t_hit"].numpy()  # a fresh array of this call: finished in place
+        np.logical_not(np.isfinite(depth, out=w.miss), out=w.miss)
+        np.copyto(depth, np.float32(0.0), where=w.miss)
+        # Embree marks a miss with the invalid id 2**32 - 1: clamp it onto the zero row
+        prim = np.minimum(hit["primitive_ids"].numpy(), n_faces, out=w.prim)
+        instance = np.take(inst_table, prim)
 
         # texture coordinates by barycentric interpolation (Embree: p = (1-u-v) p0 + u p1 + v p2)
-        g = np.take(tab, prim, axis=1)  # (10, n)
-        bary = np.ascontiguousarray(hit["primitive_uvs"].numpy()[okidx].T)
-        b1, b2 = bary[0], bary[1]
-        u = g[0] + g[2] * b1 + g[4] * b2
-        v = g[1] + g[3] * b1 + g[5] * b2
-        lum = sample_bilinear(self.atlas, g[9].astype(np.int32), u, v)
+        g = np.take(table, prim, axis=1, out=w.table, mode="clip")  # (10, H * W)
+        bary = hit["primitive_uvs"].numpy()
+        b1, b2 = bary[:, 0], bary[:, 1]
+        u, v, tmp = w.u, w.v, w.tmp
+        np.multiply(g[2], b1, out=u)
+        u += g[0]
+        u += np.multiply(g[4], b2, out=tmp)
+        np.multiply(g[3], b1, out=v)
+        v += g[1]
+        v += np.multiply(g[5], b2, out=tmp)
+        lum = sample_strip(self._strip, g[9].reshape(H, W), u.reshape(H, W), v.reshape(H, W)).reshape(-1)
         # gentle aerial perspective so that far facades do not look like near ones
-        fog = np.minimum(depth[okidx] * np.float32(1 / 400.0), np.float32(0.5))
-        keep = 1.0 - fog
-        rgb8 = np.empty((H * W, 3), np.uint8)
+        fog = np.multiply(depth, np.float32(1 / 400.0), out=w.fog)
+        np.minimum(fog, np.float32(0.5), out=fog)
+        lum *= np.subtract(np.float32(1.0), fog, out=tmp)
+        channels = []
         for ch in range(3):
-            plane = self._sky_planes[ch].copy()
-            plane[okidx] = g[6 + ch] * lum * keep + fog * self._fog_colour[ch]
-            rgb8[:, ch] = np.clip(plane * np.float32(255.0) + np.float32(0.5), 0, 255).astype(np.uint8)
-        return RenderResult(rgb8.reshape(H, W, 3), depth.reshape(H, W), instance.reshape(H, W))
+            lit = np.multiply(g[6 + ch], lum, out=u)
+            lit += np.multiply(fog, self._fog_colour[ch], out=tmp)
+            np.copyto(lit, self._sky_planes[ch], where=w.miss)
+            # saturating round to uint8 (values are >= 0, so the "abs" is a no-op)
+            channels.append(cv2.convertScaleAbs(lit.reshape(H, W), alpha=255.0))
+        return RenderResult(cv2.merge(channels), depth.reshape(H, W), instance.reshape(H, W))
+
+    def _scratch(self) -> _Scratch:
+        """Per-pixel work planes, allocated once: fresh multi-MB temporaries each frame cost
+        page faults that add up to several ms (docs/bench/synthetic.md)."""
+        if self._work is None:
+            self._work = _Scratch.allocate(self.height * self.width)
+        return self._work
 
     def amodal_pixels(self, i: int, t: int, box: tuple[int, int, int, int], max_rays: int = 4096) -> float:
         """Pixels agent ``i`` would cover at frame ``t`` with nothing in front (inside the image).

@@ -8,6 +8,7 @@ multipliers around 1 of the face's base colour.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from plot_train.data.synthetic import shapes as S
@@ -86,25 +87,37 @@ def make_atlas(seed: int) -> np.ndarray:
     return atlas
 
 
-def sample_bilinear(atlas: np.ndarray, tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Atlas values at texel coordinates (u, v) of tiles ``tex`` (all (N,)), wrapping, bilinear."""
-    n = atlas.shape[1]
-    mask = n - 1
-    flat = atlas.reshape(-1)
-    u0f = np.floor(u)
-    v0f = np.floor(v)
-    fu = (u - u0f).astype(np.float32)
-    fv = (v - v0f).astype(np.float32)
-    u0 = u0f.astype(np.int32) & mask
-    v0 = v0f.astype(np.int32) & mask
-    u1 = (u0 + 1) & mask
-    base = tex.astype(np.int32) * (n * n)
-    r0 = base + v0 * n
-    r1 = base + ((v0 + 1) & mask) * n
-    a = np.take(flat, r0 + u0)
-    a += (np.take(flat, r0 + u1) - a) * fu
-    b = np.take(flat, r1 + u0)
-    b += (np.take(flat, r1 + u1) - b) * fu
-    a += (b - a) * fv
-    return a
+def wrapped_strip(atlas: np.ndarray) -> np.ndarray:
+    """The atlas as one (N * (TILE + 1), TILE + 1) float32 image for ``cv2.remap``.
 
+    Each tile gets one extra row and column copied from its first ones, so that bilinear
+    interpolation at texel TILE - 1 + f wraps within its own tile instead of bleeding into
+    the next tile of the strip.
+    """
+    n_tex, n, _ = atlas.shape
+    p = n + 1
+    strip = np.empty((n_tex, p, p), np.float32)
+    strip[:, :n, :n] = atlas
+    strip[:, :n, n] = atlas[:, :, 0]
+    strip[:, n, :n] = atlas[:, 0, :]
+    strip[:, n, n] = atlas[:, 0, 0]
+    return strip.reshape(n_tex * p, p)
+
+
+def sample_strip(strip: np.ndarray, tex: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear, wrapping atlas values at texel coordinates (u, v) of tiles ``tex``.
+
+    ``strip`` comes from ``wrapped_strip``; ``tex``, ``u`` and ``v`` are float32 arrays of one
+    shape (H, W) (texel units; ``tex`` holds integral tile ids). ``u`` and ``v`` are overwritten.
+    OpenCV's remap does the gathers and the interpolation in one pass, several times faster
+    than four NumPy gathers (docs/bench/synthetic.md). OpenCV limits the query's rows and columns
+    and the strip's height (N * 257 = 3598 rows now) to under 32767 each. With OpenCV 5.1 the
+    lookup is within 3e-5 of an exact float64 bilinear (tests/synthetic/test_synth_textures.py
+    holds it to 1e-3); a release that rounded the position to 1/32 texel would be off by ~1e-2.
+    """
+    p = strip.shape[1]
+    n = np.float32(p - 1)
+    u -= np.floor(u * (1 / n)) * n
+    v -= np.floor(v * (1 / n)) * n
+    v += tex * np.float32(p)
+    return cv2.remap(strip, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
