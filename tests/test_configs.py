@@ -10,7 +10,7 @@ import yaml
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 
 
-@pytest.mark.parametrize("name", ["demo.yaml", "monodetr_kitti.yaml", "monodetr_small.yaml"])
+@pytest.mark.parametrize("name", ["demo.yaml", "demo_long.yaml", "monodetr_kitti.yaml", "monodetr_small.yaml"])
 def test_training_configs_load(name):
     from plot_train.train.config import load_config
 

@@ -57,7 +57,13 @@ def label_source_for(pseudo: str, cfg, data_root: str, split: str):
 
 
 def build_trainer(cfg, out_dir, *, callbacks_extra=(), progress: bool = True):
-    """The Trainer with checkpoints (last + best val AP), CSV (+ TensorBoard when installed) logs."""
+    """The Trainer with checkpoints, CSV (+ TensorBoard when installed) logs.
+
+    Checkpoints in ``out_dir/checkpoints``: ``last.ckpt`` (the weights at the end of the latest
+    epoch; resume from it) and ``best-epoch=N.ckpt`` (the best validation AP_3D of the first
+    class at the first IoU threshold, Moderate). ``trainer.checkpoint_callback`` is the best one;
+    ``latest_checkpoint(trainer)`` gives the last one.
+    """
     import importlib.util
 
     import lightning as L
@@ -73,15 +79,28 @@ def build_trainer(cfg, out_dir, *, callbacks_extra=(), progress: bool = True):
 
         loggers.append(TensorBoardLogger(str(out_dir), name="tb"))
     monitor = f"val/AP3d_R40/{cfg.data.classes[0]}/{cfg.eval.iou_thresholds[0]}/moderate"
-    ckpt = ModelCheckpoint(dirpath=str(out_dir / "checkpoints"), save_last=True, monitor=monitor, mode="max",
-                           save_top_k=1, filename="best-{epoch}")
+    best = ModelCheckpoint(dirpath=str(out_dir / "checkpoints"), monitor=monitor, mode="max", save_top_k=1,
+                           filename="best-{epoch}")
+    # Not ``save_last=True`` on ``best``: Lightning (2.6, model_checkpoint.py on_validation_end) writes
+    # last.ckpt only when a top-k checkpoint was saved in the same step, so with a monitor it is the
+    # best epoch, not the last one. This callback writes the latest weights at every epoch's end.
+    latest = ModelCheckpoint(dirpath=str(out_dir / "checkpoints"), monitor=None, save_top_k=1, filename="last",
+                             every_n_epochs=1, save_on_train_epoch_end=True, enable_version_counter=False)
     callbacks = [SetEpochCallback(), KittiAPCallback(classes=cfg.data.classes, iou_thresholds=cfg.eval.iou_thresholds),
-                 ckpt, LearningRateMonitor(logging_interval="epoch"), *callbacks_extra]
+                 best, latest, LearningRateMonitor(logging_interval="epoch"), *callbacks_extra]
     return L.Trainer(max_epochs=t.max_epochs, precision=t.precision, accelerator=t.accelerator,
                      devices=_devices(t.devices), num_nodes=t.num_nodes, strategy=t.strategy,
                      log_every_n_steps=t.log_every_n_steps, check_val_every_n_epoch=t.check_val_every_n_epoch,
                      default_root_dir=str(out_dir), logger=loggers, callbacks=callbacks,
                      gradient_clip_val=cfg.optim.grad_clip, enable_progress_bar=progress)
+
+
+def latest_checkpoint(trainer) -> str:
+    """Path of the last-epoch checkpoint written by ``build_trainer``'s trainer ('' before any)."""
+    for cb in trainer.checkpoint_callbacks:
+        if cb.monitor is None:
+            return cb.best_model_path  # without a monitor the "best" is the latest one saved
+    return ""
 
 
 def build_module(cfg):

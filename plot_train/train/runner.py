@@ -20,7 +20,7 @@ def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_
     import lightning as L
     import torch
 
-    from plot_train.train.command_train import build_module, build_trainer
+    from plot_train.train.command_train import build_module, build_trainer, latest_checkpoint
     from plot_train.train.datamodule import KittiDataModule
 
     out = Path(out_dir)
@@ -34,9 +34,9 @@ def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_
     trainer = build_trainer(cfg, out, progress=progress)
     trainer.fit(module, datamodule=dm, ckpt_path=None if resume is None else str(resume))
     # The last checkpoint, not the best one: "best" is picked by validation AP, and the comparisons
-    # that call this (standalone, self-training) score on those same validation frames.
-    ckpt = trainer.checkpoint_callback
-    last = getattr(ckpt, "last_model_path", "") or getattr(ckpt, "best_model_path", "")
+    # that call this (standalone, self-training) score on those same validation frames. The module
+    # returned holds the last epoch's weights too.
+    last = latest_checkpoint(trainer)
     return module, Path(last) if last else None
 
 

@@ -70,3 +70,30 @@ def test_train_then_predict_commands(synthetic_kitti, tmp_path):
     for f in files:
         for o in read_label_file(f):
             assert o.type == "Car" and o.score is not None
+
+
+def test_last_checkpoint_is_the_last_epoch_not_the_best(synthetic_kitti, tmp_path):
+    """runner.fit returns (and writes) the weights of the final epoch, whatever validation AP did.
+
+    With a monitored ModelCheckpoint, Lightning's own ``save_last`` writes last.ckpt only when a
+    top-k checkpoint is saved, i.e. at the best epoch; the comparisons must not score that
+    validation-picked model on the same validation frames.
+    """
+    import torch
+
+    from plot_train.train.config import config_from_dict as train_config
+    from plot_train.train.runner import fit
+
+    cfg = train_config({"seed": 0, "model": dict(TINY_MODEL, num_classes=1),
+                        "data": {"root": str(synthetic_kitti), "train_split": "all", "val_split": "all",
+                                 "resolution": [128, 64], "classes": ["Car"], "batch_size": 2, "num_workers": 0},
+                        "trainer": {"max_epochs": 3, "log_every_n_steps": 1, "check_val_every_n_epoch": 2},
+                        "eval": {"iou_thresholds": [0.5]}})
+    module, last = fit(cfg, tmp_path / "run", progress=False)
+    assert last is not None and last.name == "last.ckpt"
+    state = torch.load(str(last), map_location="cpu", weights_only=False)
+    assert state["epoch"] == 2  # epochs 0, 1 (validated), 2: the last one, not the validated one
+    best = sorted((tmp_path / "run" / "checkpoints").glob("best-*.ckpt"))
+    assert [p.name for p in best] == ["best-epoch=1.ckpt"]
+    for name, w in module.state_dict().items():  # the returned module is the last epoch's too
+        assert torch.equal(w, state["state_dict"][name]), name

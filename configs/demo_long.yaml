@@ -1,0 +1,45 @@
+# The demo's recipe trained 3x longer (60 epochs, learning-rate steps moved with it), for the
+# question the 20-epoch demo cannot answer: does the trained detector beat the raw PLOT labels?
+#   plot-train standalone --config configs/demo_long.yaml --data runs/demo/world/object/training --out runs/demo_long
+# (on the world `make demo` wrote; docs/BENCHMARKS.md has the figures). Otherwise the same as demo.yaml.
+world:
+  full:  {sequences: 6, frames: 60, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
+  quick: {sequences: 2, frames: 40, width: 416, height: 128, n_objects: 10, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
+  quick_epochs: 20
+seed: 0
+model:
+  num_classes: 3
+  d_model: 64
+  nheads: 4
+  enc_layers: 1
+  dec_layers: 2
+  dim_feedforward: 128
+  dropout: 0.0
+  num_queries: 20
+  group_num: 3
+  backbone: {name: resnet18, pretrained_path: null, norm: group_norm, freeze_stem: false}
+  depth: {num_bins: 80, depth_min: 0.001, depth_max: 60.0}
+  decode: {topk: 50, threshold: 0.2}
+data:
+  root: runs/demo/world/object/training   # the demo points this at the world it writes
+  train_split: train
+  val_split: val
+  resolution: [416, 128]
+  classes: [Car, Pedestrian, Cyclist]
+  batch_size: 4
+  num_workers: 0
+augment: {enabled: true, photometric: true, flip_prob: 0.5, crop_prob: 0.5, scale: 0.05, shift: 0.05}
+optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [48, 56]}
+trainer: {max_epochs: 60, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 10}
+eval: {iou_thresholds: [0.5, 0.3]}
+pseudo:
+  cache: null                             # null: WORLD/label_cache (the demo puts it in its output folder)
+  window_mode: sequence
+  window: 20
+  plot: {}
+  perception:
+    segmenter: sim
+    depth: sim
+    tracker: flow
+    segmenter_options: {preset: default}
+    depth_options: {preset: default}
