@@ -252,77 +252,8 @@ def ransac_umeyama(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None 
     ``max(3, min_inliers)`` inliers, or no usable hypothesis, gives ``ok=False`` with a reason
     (the mask is still filled in where one was found). Same inputs and seed, same result.
     """
-    src, dst, w, err = _prepare(src, dst, weights)
-    if err:
-        return Registration.failure(err)
-    n_all = src.shape[0]
-    idx = np.flatnonzero(w > 0)
-    n = idx.size
-    min_inliers = max(3, int(min_inliers))
-    if n < 3:
-        return Registration.failure(f"fewer than 3 points with positive weight (got {n})",
-                                    inliers=np.zeros(n_all, dtype=bool))
-    if threshold <= 0 or not np.isfinite(threshold):
-        return Registration.failure(f"threshold must be a positive number of metres, got {threshold}")
-    p_all, q_all, w_v = src[idx], dst[idx], w[idx]
-    # Centre both sets so the expanded residual formula does not lose digits far from the origin.
-    off_p, off_q = p_all.mean(0), q_all.mean(0)
-    p, q = p_all - off_p, q_all - off_q
-    th2 = float(threshold) ** 2
-
-    rng = np.random.default_rng(seed)
-    samples = _draw_triplets(rng, n, max(1, int(iterations)))
-    R, t, s, good = _fit_triplets(p[samples], q[samples], with_scale)
-    if not good.any():
-        return Registration.failure("every sampled triplet was degenerate (coincident or collinear points)",
-                                    inliers=np.zeros(n_all, dtype=bool))
-    R, t, s = R[good], t[good], s[good]
-    # Rank the hypotheses on a seeded subset of at most _SCORE_POINTS points (plenty to tell
-    # inlier fractions apart), in products small enough that BLAS never starts threads for
-    # them: on a loaded machine waking BLAS threads costs ~20 ms per call, 100x the work.
-    sub = np.sort(rng.choice(n, _SCORE_POINTS, replace=False)) if n > _SCORE_POINTS else np.arange(n)
-    feats_p = _point_features(p[sub], q[sub])
-    feats_h = _hypothesis_features(R, t, s)
-    w_s = w_v[sub]
-    K = R.shape[0]
-    rows = max(1, _BLOCK // len(sub))
-    cost = np.empty(K)
-    for k0 in range(0, K, rows):
-        r2 = feats_h[k0:k0 + rows] @ feats_p.T  # (rows, m) squared residuals
-        np.clip(r2, 0.0, th2, out=r2)  # truncated (MSAC) cost
-        cost[k0:k0 + rows] = r2 @ w_s
-    best = int(np.argmin(cost))
-    res = q - (s[best] * (p @ R[best].T) + t[best])
-    inl = np.einsum("ij,ij->i", res, res) < th2
-
-    reg = None
-    for _ in range(5):
-        if np.count_nonzero(inl) < 3:
-            break
-        cand = _fit(p_all, q_all, np.where(inl, w_v, 0.0), with_scale)
-        if not cand.ok:
-            break
-        reg = cand
-        res = q_all - reg.apply(p_all)
-        new_inl = np.einsum("ij,ij->i", res, res) < th2
-        if np.array_equal(new_inl, inl):
-            break
-        inl = new_inl
-    mask = np.zeros(n_all, dtype=bool)
-    mask[idx[inl]] = True
-    count = int(np.count_nonzero(inl))
-    if reg is None:
-        return Registration.failure(
-            f"no non-degenerate refit on the best hypothesis' {count} inliers", inliers=mask)
-    if count < min_inliers:
-        return Registration.failure(f"only {count} inliers (< min_inliers={min_inliers})",
-                                    inliers=mask)
-    # rmse over the final inliers (the refit's own rmse may be over the previous set).
-    res = q_all[inl] - reg.apply(p_all[inl])
-    wi = w_v[inl]
-    reg.rmse = float(np.sqrt((wi * np.einsum("ij,ij->i", res, res)).sum() / wi.sum()))
-    reg.inliers = mask
-    return reg
+    return ransac_umeyama_batch([(src, dst, weights)], with_scale=with_scale, threshold=threshold,
+                                iterations=iterations, seeds=[seed], min_inliers=min_inliers)[0]
 
 
 def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool):
@@ -365,18 +296,18 @@ def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool
     return R, t, scale, ok
 
 
-def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale: bool = False,
-                         threshold: float = 0.3, iterations: int = 200, seeds: list[int] | None = None,
+def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold: float = 0.3,
+                         iterations: int = 200, seeds: list[int] | None = None,
                          min_inliers: int = 3) -> list[Registration]:
-    """:func:`ransac_umeyama` on many (src, dst) pairs at once, one seed per pair.
+    """:func:`ransac_umeyama` on many pairs at once: ``pairs`` of (src, dst) or (src, dst, weights).
 
-    Same steps, conventions and failure values as :func:`ransac_umeyama` (unweighted: every
-    finite row takes part), and the same random draws for the same seed, so the results agree
-    with calling it pair by pair up to the rounding of the stacked refits (an inlier within
-    rounding of the threshold may flip; which pairs share a batch can matter at that level).
-    ``seeds`` defaults to 0, 1, ..., B - 1. The hypotheses of all pairs are fitted, ranked and refitted in a few
-    stacked array operations: for PLOT's 8-20 object registrations per reference frame this is
-    several times faster than a Python loop over ~60 small NumPy calls each (docs/bench/plot.md).
+    The same steps, conventions and failure values, and the same random draws for the same seed
+    (``seeds[i]`` for pair i; default 0, 1, ..., B - 1); :func:`ransac_umeyama` is this function
+    on one pair. Which pairs share a batch can change results only at the level of rounding (an
+    inlier within rounding of the threshold may flip). The hypotheses of all pairs are fitted,
+    ranked and refitted in a few stacked array operations: for PLOT's 8-20 object registrations
+    per reference frame this is several times faster than a Python loop over ~60 small NumPy
+    calls each (docs/bench/plot.md).
     """
     B = len(pairs)
     seeds = list(range(B)) if seeds is None else list(seeds)
@@ -387,9 +318,9 @@ def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale:
     min_inliers = max(3, int(min_inliers))
     th2 = float(threshold) ** 2 if not bad_threshold else 0.0
     K = max(1, int(iterations))
-    live = []  # (b, n_all, idx, p_all, q_all, p, q, samples, sub)
-    for b, (src, dst) in enumerate(pairs):
-        src, dst, w, err = _prepare(src, dst, None)
+    live = []  # (b, n_all, idx, p_all, q_all, w_v, p, q, samples, sub)
+    for b, pair in enumerate(pairs):
+        src, dst, w, err = _prepare(pair[0], pair[1], pair[2] if len(pair) > 2 else None)
         if err:
             out[b] = Registration.failure(err)
             continue
@@ -403,44 +334,50 @@ def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale:
             out[b] = Registration.failure(f"threshold must be a positive number of metres, got {threshold}")
             continue
         p_all, q_all = src[idx], dst[idx]
+        # centred, so the expanded residual formula does not lose digits far from the origin
         p, q = p_all - p_all.mean(0), q_all - q_all.mean(0)
         rng = np.random.default_rng(seeds[b])
         samples = _draw_triplets(rng, n, K)
+        # hypotheses are ranked on a seeded subset of at most _SCORE_POINTS points (plenty to
+        # tell inlier fractions apart)
         sub = np.sort(rng.choice(n, _SCORE_POINTS, replace=False)) if n > _SCORE_POINTS else np.arange(n)
-        live.append((b, src.shape[0], idx, p_all, q_all, p, q, samples, sub))
+        live.append((b, src.shape[0], idx, p_all, q_all, w[idx], p, q, samples, sub))
     if not live:
         return out  # type: ignore[return-value]
     L = len(live)
     N = max(len(e[2]) for e in live)
-    M = max(len(e[8]) for e in live)
+    M = max(len(e[9]) for e in live)
     P = np.zeros((L, N, 3))
     Q = np.zeros((L, N, 3))
     Pa = np.zeros((L, N, 3))
     Qa = np.zeros((L, N, 3))
-    usable = np.zeros((L, N), bool)
+    Wv = np.zeros((L, N))  # weights of the usable rows, 0 = padding
+    Ws = np.zeros((L, M))  # weights of the scoring subset
     S3 = np.empty((L, K, 3, 3))
     D3 = np.empty((L, K, 3, 3))
     Fp = np.zeros((L, M, 18))
-    for i, (_, _, idx, p_all, q_all, p, q, samples, sub) in enumerate(live):
+    for i, (_, _, idx, p_all, q_all, w_v, p, q, samples, sub) in enumerate(live):
         n = len(idx)
-        P[i, :n], Q[i, :n], Pa[i, :n], Qa[i, :n] = p, q, p_all, q_all
-        usable[i, :n] = True
+        P[i, :n], Q[i, :n], Pa[i, :n], Qa[i, :n], Wv[i, :n] = p, q, p_all, q_all, w_v
+        Ws[i, :len(sub)] = w_v[sub]
         S3[i], D3[i] = p[samples], q[samples]
         Fp[i, :len(sub)] = _point_features(p[sub], q[sub])
+    usable = Wv > 0
     R, t, s, good = _fit_triplets(S3.reshape(L * K, 3, 3), D3.reshape(L * K, 3, 3), with_scale)
     Fh = _hypothesis_features(R, t, s).reshape(L, K, 18)
     good = good.reshape(L, K)
-    # ranked pair by pair in the same BLAS-threshold-sized blocks as ransac_umeyama (see _BLOCK)
+    # MSAC cost sum_i w_i min(r_i^2, th^2), pair by pair, in products small enough that BLAS never
+    # starts threads for them (see _BLOCK): on a loaded machine waking BLAS threads costs ~20 ms
+    # per call, 100x the work
     cost = np.empty((L, K))
-    ones = np.ones(M)
     for i, e in enumerate(live):
-        m = len(e[8])
+        m = len(e[9])
         rows = max(1, _BLOCK // m)
         fp = Fp[i, :m]
         for k0 in range(0, K, rows):
-            r2 = Fh[i, k0:k0 + rows] @ fp.T
+            r2 = Fh[i, k0:k0 + rows] @ fp.T  # (rows, m) squared residuals
             np.clip(r2, 0.0, th2, out=r2)
-            cost[i, k0:k0 + rows] = r2 @ ones[:m]  # a dot, as ransac_umeyama's r2 @ w_s: same rounding
+            cost[i, k0:k0 + rows] = r2 @ Ws[i, :m]
     cost[~good] = np.inf
     best = np.argmin(cost, axis=1)
     Rb = R.reshape(L, K, 3, 3)[np.arange(L), best]
@@ -456,7 +393,7 @@ def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale:
         act = active & (inl.sum(1) >= 3)
         if not act.any():
             break
-        cR, ct, cs, cok = _fit_batch(Pa, Qa, inl.astype(float), with_scale)
+        cR, ct, cs, cok = _fit_batch(Pa, Qa, np.where(inl, Wv, 0.0), with_scale)
         upd = act & cok
         regR[upd], regt[upd], regs[upd] = cR[upd], ct[upd], cs[upd]
         have |= upd
@@ -467,7 +404,7 @@ def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale:
         active = upd & changed
     res = Qa - (regs[:, None, None] * (Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
     r2_final = (res * res).sum(2)
-    for i, (b, n_all, idx, *_rest) in enumerate(live):
+    for i, (b, n_all, idx, *_rest) in enumerate(live):  # rmse over the final inliers, weighted
         n = len(idx)
         mask = np.zeros(n_all, dtype=bool)
         if not good[i].any():
@@ -483,7 +420,8 @@ def ransac_umeyama_batch(pairs: list[tuple[np.ndarray, np.ndarray]], with_scale:
         elif count < min_inliers:
             out[b] = Registration.failure(f"only {count} inliers (< min_inliers={min_inliers})", inliers=mask)
         else:
-            rmse = float(np.sqrt(r2_final[i, :n][li].mean()))
+            wi = Wv[i, :n][li]
+            rmse = float(np.sqrt((wi * r2_final[i, :n][li]).sum() / wi.sum()))
             out[b] = Registration(R=regR[i].copy(), t=regt[i].copy(), scale=float(regs[i]), ok=True, reason="",
                                   inliers=mask, rmse=rmse)
     return out  # type: ignore[return-value]
