@@ -37,7 +37,7 @@ def bench(width: int, height: int, objects: int, frames: int, threads: int, seed
         a = time.perf_counter()
         sc = o3d.t.geometry.RaycastingScene(nthreads=threads)
         sc.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(faces))
-        sc.cast_rays(o3d.core.Tensor(r._scratch().rays[:1].copy()), nthreads=threads)  # forces the BVH build
+        sc.cast_rays(o3d.core.Tensor(r._work.rays[:1].copy()), nthreads=threads)  # forces the BVH build
         build.append(time.perf_counter() - a)
         a, c = time.perf_counter(), time.process_time()
         out = r.render(t)

@@ -152,8 +152,8 @@ def run(args: argparse.Namespace) -> int:
         from plot_train.train.train_report import write_train_report
 
         ap_cb = next((c for c in trainer.callbacks if isinstance(c, KittiAPCallback)), None)
-        ckpt = trainer.checkpoint_callback
-        best = (getattr(ckpt, "best_model_path", "") or getattr(ckpt, "last_model_path", "")) if ckpt else ""
+        # the best validated checkpoint; the last one where no validation ran
+        best = trainer.checkpoint_callback.best_model_path or latest_checkpoint(trainer)
         counts = None
         if getattr(source, "cache", None) is not None:
             s = source.cache.stats

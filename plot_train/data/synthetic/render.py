@@ -86,7 +86,7 @@ class Renderer:
             (1, self.width, 1), np.float32)
         self._fog_colour = np.array([0.7, 0.75, 0.8], np.float32)
         self._sky_planes = [np.ascontiguousarray(self._sky[..., c].reshape(-1)) for c in range(3)]
-        self._work: _Scratch | None = None
+        self._work = _Scratch.allocate(self.height * self.width)  # fresh multi-MB temporaries per frame cost page faults
         self._dirs_c3 = self.dirs.reshape(-1, 1, 3)  # cv2.transform's (N, 1, 3-channel) view
         self.atlas = make_atlas(world.scenery_seed)
         self._strip = wrapped_strip(self.atlas)
@@ -194,7 +194,7 @@ class Renderer:
 
         scene = o3d.t.geometry.RaycastingScene(nthreads=self.threads)
         scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(faces))
-        w = self._scratch()
+        w = self._work
         w.rays[:, 3:] = cv2.transform(self._dirs_c3, R).reshape(-1, 3)
         w.rays[:, :3] = origin
         hit = scene.cast_rays(o3d.core.Tensor.from_numpy(w.rays), nthreads=self.threads)
@@ -229,13 +229,6 @@ class Renderer:
             # saturating round to uint8 (values are >= 0, so the "abs" is a no-op)
             channels.append(cv2.convertScaleAbs(lit.reshape(H, W), alpha=255.0))
         return RenderResult(cv2.merge(channels), depth.reshape(H, W), instance.reshape(H, W))
-
-    def _scratch(self) -> _Scratch:
-        """Per-pixel work planes, allocated once: fresh multi-MB temporaries each frame cost
-        page faults that add up to several ms (docs/bench/synthetic.md)."""
-        if self._work is None:
-            self._work = _Scratch.allocate(self.height * self.width)
-        return self._work
 
     def amodal_pixels(self, i: int, t: int, box: tuple[int, int, int, int], max_rays: int = 4096) -> float:
         """Pixels agent ``i`` would cover at frame ``t`` with nothing in front (inside the image).
