@@ -11,12 +11,14 @@ TORCH  ?= torch==2.14.1 torchvision==0.29.1
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@# torch 2.14.1 is a CUDA build: a new venv takes about 7.5 GB, so say so before pip runs out of disk.
+	@[ -x $(PY) ] || tools/check_disk.sh $(dir $(VENV)) 8
 	@# Open3D's wheel links against libusb-1.0 (Debian package libusb-1.0-0).
 	@ldconfig -p | grep -q 'libusb-1.0.so.0' || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq libusb-1.0-0; }
 	@[ -x $(PY) ] || python3 -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q $(TORCH)
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q --no-cache-dir --upgrade pip
+	$(PY) -m pip install -q --no-cache-dir $(TORCH)
+	$(PY) -m pip install -q --no-cache-dir -e '.[dev]'
 	@touch $@
 
 demo: setup
