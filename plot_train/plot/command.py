@@ -69,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--boxes-class", default=None, help="class of MOT detections (default Car)")
     parser.add_argument("--preset", default="default", help="sim perception preset (sim backends; default: default)")
     parser.add_argument("--seed", type=int, default=0, help="perception seed (sim backends)")
-    parser.add_argument("--plot-preset", default="default", help="PLOT config preset (default, no_gom, no_fusion, sim3)")
+    parser.add_argument("--plot-preset", default="default", help="PLOT config preset (default, no_gom, no_fusion, sim3, shape_cue)")
     parser.add_argument("--config", default=None,
                         help="YAML: PlotConfig keys, or sections plot: (PlotConfig) and perception: "
                              "(backends, as configs/kitti_plot.yaml); command-line flags override it")

@@ -54,6 +54,11 @@ class PlotConfig:
     yaw_smoothing_frames: int = 3  # half-width of the local fit of the world trajectory direction
     static_yaw: str = "auto"  # "pca" (paper), "lshape" (BEV rectangle fit), "auto": lshape on crisp clouds else pca
     resolve_static_flip: bool = True  # static yaw's 180 deg ambiguity: align with traffic / ego travel
+    # Project addition, off by default (checked on the synthetic world only, docs/bench/plot.md): a
+    # static car's heading from its shape (motion.car_rear_score) where the score passes the margin,
+    # the traffic / ego rule above elsewhere.
+    static_shape_cue: bool = False
+    shape_cue_margin: float = 1.0  # |car_rear_score| needed to decide by shape
 
     # --- Global Object Memory (Sec. 3.3) ---
     tau: float = 0.5  # a detection opens a new entry only with score > tau
@@ -123,6 +128,8 @@ class PlotConfig:
                      "moving_displacement", "dbscan_eps", "radius_radius"):
             if float(getattr(self, name)) <= 0:
                 bad(name, "must be > 0")
+        if float(self.shape_cue_margin) < 0:
+            bad("shape_cue_margin", "must be >= 0")
         if self.static_yaw not in ("pca", "lshape", "auto"):
             bad("static_yaw", "must be 'pca', 'lshape' or 'auto'")
         if self.outlier_filter not in OUTLIER_FILTERS:
@@ -188,11 +195,13 @@ PRESETS: dict[str, dict[str, Any]] = {
                "gom_discard_incoherent": False},
     "no_fusion": {"fusion": False},
     "sim3": {"with_scale": True},
+    # project addition: static cars' headings from their shape where it is clear
+    "shape_cue": {"static_shape_cue": True},
 }
 
 
 def preset(name: str) -> PlotConfig:
-    """A named preset (``default``, ``no_gom``, ``no_fusion``, ``sim3``)."""
+    """A named preset (``default``, ``no_gom``, ``no_fusion``, ``sim3``, ``shape_cue``)."""
     if name not in PRESETS:
         raise ValueError(f"unknown PLOT preset '{name}'; known: {sorted(PRESETS)}")
     return PlotConfig.from_dict(PRESETS[name], source=f"preset '{name}'")

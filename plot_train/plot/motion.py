@@ -16,7 +16,10 @@ Yaw:
     with ``resolve_static_flip`` the heading is chosen to point along the mean heading of moving
     objects of the same class whose axis is within 30 deg, else along the ego camera's travel (or
     its +z axis when it stands still). Parked cars facing the other way keep a 180 deg error: the
-    IoU-based AP is blind to it, AOS is not.
+    IoU-based AP is blind to it, AOS is not. With ``static_shape_cue`` (off by default, a project
+    addition the paper does not have) a car's own shape decides first, where it is clear
+    (``car_rear_score``): the roof sits behind the box centre and the rear end stands taller than
+    the hood, so the end the cloud rises at is the back.
 """
 
 from __future__ import annotations
@@ -183,6 +186,68 @@ def resolve_flip(ry_world: float, reference_ry: float | None) -> float:
         return ry_world
     d = G.wrap_angle(ry_world - reference_ry)
     return G.wrap_angle(ry_world + np.pi) if abs(d) > np.pi / 2 else ry_world
+
+
+# car_rear_score reads the cloud's height profile along its axis: the 90th-percentile height in each
+# of PROFILE_BINS bins of the 2-98 % length (bins with < MIN_BIN_POINTS points are skipped), so the
+# density of the points (a near end face seen head-on holds most of them) cannot move it. Each cue
+# is divided by the size it reaches on a clear car cloud (the synthetic world's cars: roof centre
+# 0.07-0.10 l behind the box centre, rear quarter 0.3-0.45 h taller than the front quarter), so
+# that the two add on one scale.
+PROFILE_BINS = 12
+MIN_BIN_POINTS = 3
+ROOF_OFFSET_UNIT = 0.025  # fraction of the box length
+END_HEIGHT_UNIT = 0.1  # fraction of the box height
+END_BINS = 3  # bins at each end compared for END_HEIGHT (a quarter of the length)
+MIN_PROFILE_CONTRAST = 0.25  # the profile's range over the cloud's 2-98 % height, below which no cue
+
+
+def car_rear_score(points: np.ndarray, ry: float) -> float:
+    """How much the ``ry`` end of a car's cloud looks like its back: > 0 the back, < 0 the front.
+
+    ``points`` (N, 3): the object's fused cloud in a camera frame (KITTI rectified: y down, metres);
+    ``ry``: its yaw axis in that frame (radians; ry = -atan2(dz, dx), so the ``ry`` end lies along
+    (cos ry, -sin ry) in x-z). From the height profile along the axis (see the module constants),
+    two cues in units of their size on a clear car, summed:
+      roof: the centre of the profile's top 30 % (the roof), relative to the middle of the length
+        (a car's roof sits behind its centre: the hood is longer than the rear overhang);
+      ends: the mean profile height of the quarter at the ``ry`` end minus that at the other end,
+        over the cloud's 2-98 % height (a hood is low; a rear end carries the cabin's back or a
+        tall tailgate).
+    A profile whose range is under ``MIN_PROFILE_CONTRAST`` of the height (a box, a flat or smeared
+    cloud) and a too sparse cloud score 0; a symmetric one about 0. Use it with a margin
+    (``PlotConfig.shape_cue_margin``).
+    """
+    pts = np.asarray(points, float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < PROFILE_BINS * MIN_BIN_POINTS:
+        return 0.0
+    along = pts[:, 0] * np.cos(ry) - pts[:, 2] * np.sin(ry)
+    height = -pts[:, 1]
+    lo, hi = np.percentile(along, [2, 98])
+    if not hi > lo:
+        return 0.0
+    k = np.clip(((along - lo) / (hi - lo) * PROFILE_BINS).astype(int), 0, PROFILE_BINS - 1)
+    inside = (along >= lo) & (along <= hi)
+    profile = np.full(PROFILE_BINS, np.nan)
+    for b in range(PROFILE_BINS):
+        hb = height[inside & (k == b)]
+        if len(hb) >= MIN_BIN_POINTS:
+            profile[b] = np.percentile(hb, 90)
+    seen = np.isfinite(profile)
+    if seen.sum() < PROFILE_BINS // 2:
+        return 0.0
+    p_lo, p_hi = np.nanmin(profile), np.nanmax(profile)
+    h_lo, h_hi = np.percentile(height, [2, 98])
+    if p_hi - p_lo < MIN_PROFILE_CONTRAST * (h_hi - h_lo):
+        return 0.0  # no roof standing above a hood: a box, a flat or a smeared cloud
+    centres = (np.arange(PROFILE_BINS) + 0.5) / PROFILE_BINS - 0.5  # fraction of the length, + = ry end
+    score = 0.0
+    roof = seen & (profile >= p_lo + 0.7 * (p_hi - p_lo))
+    score += centres[roof].mean() / ROOF_OFFSET_UNIT
+    front, back = profile[-END_BINS:], profile[:END_BINS]
+    if np.isfinite(front).any() and np.isfinite(back).any():
+        score += (np.nanmean(front) - np.nanmean(back)) / (h_hi - h_lo) / END_HEIGHT_UNIT
+    return float(score)
 
 
 def ego_heading(cam_to_ref: np.ndarray) -> float:

@@ -34,6 +34,7 @@ from plot_train.plot.fusion import fuse_object, lift_mask, remove_outliers
 from plot_train.plot.grounding import Grounding, ground_window
 from plot_train.plot.memory import detection_centres, run_memory
 from plot_train.plot.motion import (
+    car_rear_score,
     ego_heading,
     lshape_yaw,
     object_points,
@@ -270,8 +271,13 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
         if tr.track_id in yaws_all:
             continue
         ry_ref = static_yaw(ref_cloud, config.static_yaw)
+        rear = car_rear_score(ref_cloud, ry_ref) if config.static_shape_cue and tr.cls == "Car" else 0.0
+        if rear > config.shape_cue_margin:
+            ry_ref = G.wrap_angle(ry_ref + np.pi)
         ry_w = yaw_camera_to_world(ry_ref, cm.cam_to_ref[ref])
-        if config.resolve_static_flip:
+        if abs(rear) > config.shape_cue_margin:
+            out.stats["static_heading_by_shape"] = out.stats.get("static_heading_by_shape", 0) + 1
+        elif config.resolve_static_flip:
             refdir = ego
             near = [m for m in moving_heads.get(tr.cls, [])
                     if abs(G.wrap_angle(2 * (m - ry_w))) < 2 * np.radians(30)]  # same axis, either heading

@@ -1,0 +1,120 @@
+"""Static cars' headings from their shape (``car_rear_score``, ``static_shape_cue``), against truth.
+
+The synthetic world's car meshes (body, tapered cabin behind the centre, wheels) give the exact
+heading; the fake world's box-shaped cars are symmetric, so the cue must abstain on them.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from plot_train.data.synthetic.shapes import car_mesh
+from plot_train.geometry.rotations import wrap_angle, yaw_to_matrix
+from plot_train.perception.registry import build_perception
+from plot_train.plot.config import PlotConfig, preset
+from plot_train.plot.motion import car_rear_score
+from plot_train.plot.pipeline import label_window
+
+MARGIN = PlotConfig().shape_cue_margin
+
+
+def surface_points(vertices, faces, n, rng):
+    """``n`` points spread uniformly over the triangles' area."""
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    k = rng.choice(len(tri), size=n, p=area / area.sum())
+    a, b = rng.random((2, n, 1))
+    flip = (a + b) > 1
+    a, b = np.where(flip, 1 - a, a), np.where(flip, 1 - b, b)
+    return tri[k, 0] + a * (tri[k, 1] - tri[k, 0]) + b * (tri[k, 2] - tri[k, 0])
+
+
+def car_cloud(dims, style, ry, location, side, sigma, n, seed):
+    """A drive-by view of a synthetic car in a camera frame: its near long side and its top."""
+    rng = np.random.default_rng(seed)
+    mesh = car_mesh(dims, (0.6, 0.1, 0.1), style=style)
+    pts = surface_points(mesh.vertices, mesh.faces, 4 * n, rng)
+    pts = pts[pts[:, 2] * side > -0.1 * dims[1]][:n]  # object z: across the width; keep one side
+    pts = pts + rng.normal(0.0, sigma, pts.shape)
+    return pts @ yaw_to_matrix(ry).T + np.asarray(location)
+
+
+@settings(max_examples=60, deadline=None)
+@given(ry=st.floats(-np.pi, np.pi), style=st.integers(0, 2), side=st.sampled_from([-1, 1]),
+       h=st.floats(1.3, 1.75), w=st.floats(1.45, 1.8), length=st.floats(3.3, 4.7),
+       x=st.floats(-8, 8), z=st.floats(5, 40), sigma=st.floats(0.0, 0.04), seed=st.integers(0, 1000))
+def test_car_rear_score_points_at_the_back_of_a_car(ry, style, side, h, w, length, x, z, sigma, seed):
+    cloud = car_cloud((h, w, length), style, ry, (x, 1.65, z), side, sigma, 1500, seed)
+    assert car_rear_score(cloud, ry) < -MARGIN  # the ry end is the front
+    assert car_rear_score(cloud, wrap_angle(ry + np.pi)) > MARGIN
+
+
+@settings(max_examples=30, deadline=None)
+@given(ry=st.floats(-np.pi, np.pi), seed=st.integers(0, 1000))
+def test_car_rear_score_abstains_on_a_box(ry, seed):
+    rng = np.random.default_rng(seed)
+    h, w, length = 1.5, 1.6, 3.9
+    box = rng.uniform([-length / 2, -h, -w / 2], [length / 2, 0.0, w / 2], (1500, 3))
+    face = rng.integers(0, 3, 1500)  # push each point onto one of three faces: ends, side, top
+    box[face == 0, 0] = np.sign(box[face == 0, 0]) * length / 2
+    box[face == 1, 2] = -w / 2
+    box[face == 2, 1] = -h
+    cloud = box @ yaw_to_matrix(ry).T + np.array([2.0, 1.65, 20.0])
+    assert abs(car_rear_score(cloud, ry)) < MARGIN
+
+
+def test_car_rear_score_is_zero_without_points():
+    assert car_rear_score(np.zeros((5, 3)), 0.3) == 0.0
+    assert car_rear_score(np.zeros((0, 3)), 0.3) == 0.0
+
+
+def test_shape_cue_abstains_on_box_cars(scene):
+    plain = label_window(scene.window(), scene.perception())
+    cue = label_window(scene.window(), scene.perception(), preset("shape_cue"))
+    assert cue.stats.get("static_heading_by_shape", 0) == 0
+    assert [[o.ry for o in f] for f in cue.objects] == [[o.ry for o in f] for f in plain.objects]
+
+
+@pytest.fixture(scope="module")
+def car_world(tmp_path_factory):
+    from plot_train.cli import main as cli
+
+    out = tmp_path_factory.mktemp("heading") / "world"
+    assert cli(["synth", "--out", str(out), "--sequences", "2", "--frames", "20", "--seed", "202",
+                "--resolution", "621", "188", "--objects", "14"]) == 0
+    return out
+
+
+def static_heading_errors(world, config):
+    """Heading errors (rad) of PLOT's static Car labels within 1.5 m of a parked car of the truth."""
+    from plot_train.data.synthetic.loader import list_sequences, load_truth, sequence_windows
+
+    perception = build_perception(segmenter="sim", depth="sim", tracker="sim", world=world,
+                                  segmenter_options={"preset": "clean"}, depth_options={"preset": "clean"},
+                                  tracker_options={"preset": "clean"})
+    errors = []
+    for s in list_sequences(world):
+        truth = load_truth(world, s)
+        parked = {int(t) for t, m in zip(truth.track_ids, truth.moving) if not m}
+        for w in sequence_windows(world, s, config.window):
+            labels = label_window(w, perception, config)
+            for t, objs, motion in zip(w.frame_ids, labels.objects, labels.motion):
+                cars = [o for tid, o in truth.labels.get(t, []) if o.type == "Car" and int(tid) in parked]
+                for o, state in zip(objs, motion):
+                    d = [np.hypot(*(g.location - o.location)[[0, 2]]) for g in cars]
+                    if o.type == "Car" and state == "static" and d and min(d) < 1.5:
+                        errors.append(abs(wrap_angle(o.ry - cars[int(np.argmin(d))].ry)))
+    return np.array(errors)
+
+
+def test_shape_cue_turns_flipped_parked_cars_around(car_world):
+    plain = static_heading_errors(car_world, PlotConfig())
+    cue = static_heading_errors(car_world, dataclasses.replace(PlotConfig(), static_shape_cue=True))
+    assert len(cue) == len(plain) > 20  # the cue only turns boxes: the same labels are matched
+    flipped = np.radians(150)
+    print(f"flipped: traffic rule {np.mean(plain > flipped):.1%}, shape cue {np.mean(cue > flipped):.1%}")
+    assert np.mean(plain > flipped) > 0.15  # parked cars facing either way: the traffic rule alone fails
+    assert np.mean(cue > flipped) < 0.05
