@@ -25,17 +25,21 @@ NEAR_M = 1.5
 GOOD_DEG, FLIP_DEG = 30.0, 150.0
 
 
-def heading_counts(world: Path, perception, config) -> dict[tuple[str, str], list[int]]:
-    """{(truth motion, PLOT motion): [within 30 deg, flipped, other]} over every window of ``world``."""
+def heading_counts(world: Path, perception, config):
+    """{(truth motion, PLOT motion): [within 30 deg, flipped, other]} over every window of ``world``,
+    and the per-frame truth and PLOT objects (for the KITTI evaluator)."""
     from plot_train.data.synthetic.loader import list_sequences, load_truth, sequence_windows
     from plot_train.plot.pipeline import label_window
 
     counts: dict[tuple[str, str], list[int]] = {}
+    gts, preds = [], []
     for s in list_sequences(world):
         truth = load_truth(world, s)
         index = {int(tid): k for k, tid in enumerate(truth.track_ids)}
         for w in sequence_windows(world, s, config.window):
             labels = label_window(w, perception, config)
+            gts += [[o for _, o in truth.labels.get(t, [])] for t in w.frame_ids]
+            preds += labels.objects
             for t, objs, motion in zip(w.frame_ids, labels.objects, labels.motion):
                 cars = [(tid, o) for tid, o in truth.labels.get(t, []) if o.type == "Car"]
                 for o, state in zip(objs, motion):
@@ -50,7 +54,17 @@ def heading_counts(world: Path, perception, config) -> dict[tuple[str, str], lis
                     kind = "moving" if truth.moving[index[int(tid)]] else "static"
                     slot = 0 if err < np.radians(GOOD_DEG) else 1 if err > np.radians(FLIP_DEG) else 2
                     counts.setdefault((kind, state), [0, 0, 0])[slot] += 1
-    return counts
+    return counts, gts, preds
+
+
+def car_aos(gts, preds) -> tuple[float, float]:
+    """Car AP_2D and AOS at 2D IoU 0.5, R40, Moderate (%): AOS weighs each match by (1 + cos err) / 2."""
+    from plot_train.eval.kitti_ap import KittiEvalConfig, evaluate_kitti
+    from plot_train.eval.labelset import LabelSet
+
+    js = evaluate_kitti(LabelSet.from_objects(gts), LabelSet.from_objects(preds),
+                        KittiEvalConfig(classes=("Car",), iou_thresholds=(0.5,), metrics=("bbox",))).to_json()["Car"]
+    return js["bbox"]["R40"]["0.5"][1], js["aos"]["R40"]["0.5"][1]
 
 
 def main() -> None:
@@ -68,8 +82,8 @@ def main() -> None:
              "shape cue, then that rule": dataclasses.replace(PlotConfig(), static_shape_cue=True)}
     print("Car labels within 1.5 m of a true car: within 30 deg / flipped (> 150 deg) / other\n")
     print("| world seed | perception | heading rule | static cars, PLOT static | static cars, PLOT moving "
-          "| moving cars |")
-    print("|---|---|---|---|---|---|")
+          "| moving cars | Car AP_2D / AOS @0.5 Mod. |")
+    print("|---|---|---|---|---|---|---|")
     totals: dict[str, np.ndarray] = {}
     for seed in args.seeds:
         world = Path(args.work) / f"world_{seed}"
@@ -81,7 +95,8 @@ def main() -> None:
                                           segmenter_options={"preset": preset}, depth_options={"preset": preset},
                                           tracker_options={"preset": preset})
             for rule, cfg in rules.items():
-                c = heading_counts(world, perception, cfg)
+                c, gts, preds = heading_counts(world, perception, cfg)
+                ap2d, aos = car_aos(gts, preds)
 
                 def cell(*keys, c=c):
                     v = np.sum([c.get(k, [0, 0, 0]) for k in keys], axis=0)
@@ -91,7 +106,7 @@ def main() -> None:
                 _, sm_txt = cell(("static", "moving"))
                 _, mv_txt = cell(("moving", "moving"), ("moving", "static"))
                 totals[rule] = totals.get(rule, np.zeros(3)) + ss
-                print(f"| {seed} | {preset} | {rule} | {ss_txt} | {sm_txt} | {mv_txt} |")
+                print(f"| {seed} | {preset} | {rule} | {ss_txt} | {sm_txt} | {mv_txt} | {ap2d:.2f} / {aos:.2f} |")
     print()
     for rule, v in totals.items():
         print(f"{rule}: static cars labeled static, all worlds and presets: {int(v[0])} within 30 deg, "
