@@ -11,8 +11,8 @@ TORCH  ?= torch==2.14.1 torchvision==0.29.1
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
-	@# torch 2.14.1 is a CUDA build: a new venv takes about 7.5 GB, so say so before pip runs out of disk.
-	@[ -x $(PY) ] || tools/check_disk.sh $(dir $(VENV)) 8
+	@# torch 2.14.1 is a CUDA build: a venv without it needs about 7.5 GB more, so say so before pip runs out of disk.
+	@$(PY) -c 'import torch' 2>/dev/null || tools/check_disk.sh $(VENV) 8
 	@# Open3D's wheel links against libusb-1.0 (Debian package libusb-1.0-0).
 	@ldconfig -p | grep -q 'libusb-1.0.so.0' || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq libusb-1.0-0; }
 	@[ -x $(PY) ] || python3 -m venv $(VENV)

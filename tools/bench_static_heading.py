@@ -57,14 +57,17 @@ def heading_counts(world: Path, perception, config):
     return counts, gts, preds
 
 
-def car_aos(gts, preds) -> tuple[float, float]:
-    """Car AP_2D and AOS at 2D IoU 0.5, R40, Moderate (%): AOS weighs each match by (1 + cos err) / 2."""
+def car_aos(gts, preds) -> tuple[float, float, float]:
+    """Car AP_2D and AOS at 2D IoU 0.5, and AP_3D at IoU 0.3, R40, Moderate (%).
+
+    AOS weighs each 2D match by (1 + cos heading error) / 2; AP_3D is blind to a 180 deg turn."""
     from plot_train.eval.kitti_ap import KittiEvalConfig, evaluate_kitti
     from plot_train.eval.labelset import LabelSet
 
     js = evaluate_kitti(LabelSet.from_objects(gts), LabelSet.from_objects(preds),
-                        KittiEvalConfig(classes=("Car",), iou_thresholds=(0.5,), metrics=("bbox",))).to_json()["Car"]
-    return js["bbox"]["R40"]["0.5"][1], js["aos"]["R40"]["0.5"][1]
+                        KittiEvalConfig(classes=("Car",), iou_thresholds=(0.5, 0.3), metrics=("bbox", "3d"))
+                        ).to_json()["Car"]
+    return js["bbox"]["R40"]["0.5"][1], js["aos"]["R40"]["0.5"][1], js["3d"]["R40"]["0.3"][1]
 
 
 def main() -> None:
@@ -82,8 +85,8 @@ def main() -> None:
              "shape cue, then that rule": dataclasses.replace(PlotConfig(), static_shape_cue=True)}
     print("Car labels within 1.5 m of a true car: within 30 deg / flipped (> 150 deg) / other\n")
     print("| world seed | perception | heading rule | static cars, PLOT static | static cars, PLOT moving "
-          "| moving cars | Car AP_2D / AOS @0.5 Mod. |")
-    print("|---|---|---|---|---|---|---|")
+          "| moving cars | Car AP_2D / AOS @0.5 Mod. | Car AP_3D@0.3 Mod. |")
+    print("|---|---|---|---|---|---|---|---|")
     totals: dict[str, np.ndarray] = {}
     for seed in args.seeds:
         world = Path(args.work) / f"world_{seed}"
@@ -96,7 +99,7 @@ def main() -> None:
                                           tracker_options={"preset": preset})
             for rule, cfg in rules.items():
                 c, gts, preds = heading_counts(world, perception, cfg)
-                ap2d, aos = car_aos(gts, preds)
+                ap2d, aos, ap3d = car_aos(gts, preds)
 
                 def cell(*keys, c=c):
                     v = np.sum([c.get(k, [0, 0, 0]) for k in keys], axis=0)
@@ -106,7 +109,7 @@ def main() -> None:
                 _, sm_txt = cell(("static", "moving"))
                 _, mv_txt = cell(("moving", "moving"), ("moving", "static"))
                 totals[rule] = totals.get(rule, np.zeros(3)) + ss
-                print(f"| {seed} | {preset} | {rule} | {ss_txt} | {sm_txt} | {mv_txt} | {ap2d:.2f} / {aos:.2f} |")
+                print(f"| {seed} | {preset} | {rule} | {ss_txt} | {sm_txt} | {mv_txt} | {ap2d:.2f} / {aos:.2f} | {ap3d:.2f} |")
     print()
     for rule, v in totals.items():
         print(f"{rule}: static cars labeled static, all worlds and presets: {int(v[0])} within 30 deg, "

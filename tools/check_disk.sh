@@ -5,6 +5,8 @@
 # "No space left on device" comes minutes later and names no remedy.
 set -euo pipefail
 dir="${1:-.}"; need_gib="${2:-8}"
+# the venv may not exist yet: measure the filesystem of its nearest existing parent
+while [ ! -d "$dir" ]; do dir=$(dirname -- "$dir"); done
 free_kib=$(df -Pk "$dir" | awk 'NR==2 {print $4}')
 free_gib=$((free_kib / 1024 / 1024))
 echo "disk: ${free_gib} GiB free on $(df -P "$dir" | awk 'NR==2 {print $6}') (setup needs about ${need_gib})"

@@ -215,11 +215,15 @@ def car_rear_score(points: np.ndarray, ry: float) -> float:
         over the cloud's 2-98 % height (a hood is low; a rear end carries the cabin's back or a
         tall tailgate).
     A profile whose range is under ``MIN_PROFILE_CONTRAST`` of the height (a box, a flat or smeared
-    cloud) and a too sparse cloud score 0; a symmetric one about 0. Use it with a margin
+    cloud), a too sparse cloud and non-finite input score 0 (non-finite points are dropped first);
+    a symmetric cloud about 0. Use it with a margin
     (``PlotConfig.shape_cue_margin``).
     """
     pts = np.asarray(points, float)
-    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < PROFILE_BINS * MIN_BIN_POINTS:
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(ry):
+        return 0.0
+    pts = pts[np.isfinite(pts).all(1)]
+    if len(pts) < PROFILE_BINS * MIN_BIN_POINTS:
         return 0.0
     along = pts[:, 0] * np.cos(ry) - pts[:, 2] * np.sin(ry)
     height = -pts[:, 1]
@@ -238,16 +242,16 @@ def car_rear_score(points: np.ndarray, ry: float) -> float:
         return 0.0
     p_lo, p_hi = np.nanmin(profile), np.nanmax(profile)
     h_lo, h_hi = np.percentile(height, [2, 98])
-    if p_hi - p_lo < MIN_PROFILE_CONTRAST * (h_hi - h_lo):
+    if not h_hi > h_lo or p_hi - p_lo < MIN_PROFILE_CONTRAST * (h_hi - h_lo):
         return 0.0  # no roof standing above a hood: a box, a flat or a smeared cloud
     centres = (np.arange(PROFILE_BINS) + 0.5) / PROFILE_BINS - 0.5  # fraction of the length, + = ry end
     score = 0.0
     roof = seen & (profile >= p_lo + 0.7 * (p_hi - p_lo))
     score += centres[roof].mean() / ROOF_OFFSET_UNIT
-    front, back = profile[-END_BINS:], profile[:END_BINS]
-    if np.isfinite(front).any() and np.isfinite(back).any():
-        score += (np.nanmean(front) - np.nanmean(back)) / (h_hi - h_lo) / END_HEIGHT_UNIT
-    return float(score)
+    at_ry_end, at_other_end = profile[-END_BINS:], profile[:END_BINS]
+    if np.isfinite(at_ry_end).any() and np.isfinite(at_other_end).any():
+        score += (np.nanmean(at_ry_end) - np.nanmean(at_other_end)) / (h_hi - h_lo) / END_HEIGHT_UNIT
+    return float(score) if np.isfinite(score) else 0.0
 
 
 def ego_heading(cam_to_ref: np.ndarray) -> float:
