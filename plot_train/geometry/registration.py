@@ -20,6 +20,7 @@ through the sign of det(U) det(V), scale = tr(D S) / sigma_src^2).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -114,36 +115,15 @@ def _det3(M: np.ndarray) -> np.ndarray:
 
 
 def _fit(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool) -> Registration:
-    """Weighted Umeyama on prepared arrays (invalid rows already carry weight 0)."""
-    used = int(np.count_nonzero(w > 0))
-    if used < 3:
-        return Registration.failure(f"fewer than 3 points with positive weight (got {used})")
-    W = w.sum()
-    mu_s = (w @ src) / W
-    mu_d = (w @ dst) / W
-    sc = src - mu_s
-    dc = dst - mu_d
-    cov_src = (sc * w[:, None]).T @ sc / W
-    ev = np.linalg.eigvalsh(cov_src)[::-1]  # descending variances
-    if not np.all(np.isfinite(ev)):
-        return Registration.failure("non-finite covariance (overflow in the input?)")
-    if ev[0] <= COINCIDENT_TOL**2:
-        return Registration.failure("coincident source points (no spread)")
-    if ev[1] <= (COLLINEAR_TOL**2) * ev[0]:
-        return Registration.failure("collinear source points (rotation about the line undetermined)")
-    cross = (dc * w[:, None]).T @ sc / W  # Sigma_xy of Umeyama (dst x src^T)
-    U, S, Vt = np.linalg.svd(cross)
-    if S[0] <= 0 or S[1] <= (COLLINEAR_TOL**2) * S[0]:
-        return Registration.failure("coincident or collinear destination points")
-    d = 1.0 if _det3(U) * _det3(Vt) >= 0 else -1.0
-    D = np.array([1.0, 1.0, d])
-    R = (U * D) @ Vt
-    scale = float((S * D).sum() / ev.sum()) if with_scale else 1.0
-    if not np.isfinite(scale) or scale <= 0:
-        return Registration.failure(f"non-positive scale ({scale:g})")
-    t = mu_d - scale * (R @ mu_s)
+    """Weighted Umeyama on prepared arrays (invalid rows already carry weight 0): :func:`_fit_batch`
+    on one problem, with the reason of its first failed check."""
+    fit = _fit_batch(src[None], dst[None], w[None], with_scale)
+    code = int(fit.code[0])
+    if code:
+        return Registration.failure(_FIT_FAILURES[code].format(used=int(fit.used[0]), scale=float(fit.raw_scale[0])))
+    R, t, scale = fit.R[0], fit.t[0], float(fit.scale[0])
     res = dst - (scale * (src @ R.T) + t)
-    rmse = float(np.sqrt((w * np.einsum("ij,ij->i", res, res)).sum() / W))
+    rmse = float(np.sqrt((w * np.einsum("ij,ij->i", res, res)).sum() / w.sum()))
     return Registration(R=R, t=t, scale=scale, ok=True, reason="", inliers=None, rmse=rmse)
 
 
@@ -256,11 +236,38 @@ def ransac_umeyama(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None 
                                 iterations=iterations, seeds=[seed], min_inliers=min_inliers)[0]
 
 
-def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool):
-    """:func:`_fit` on B problems at once: (B, N, 3) points, (B, N) weights (padding has weight 0).
+# Umeyama's degeneracy checks, in the order they are tested; _BatchFit.code holds the first that
+# failed (0: none). The texts are format strings over the fit's ``used`` and ``raw_scale``.
+_FIT_FAILURES = {
+    1: "fewer than 3 points with positive weight (got {used})",
+    2: "non-finite covariance (overflow in the input?)",
+    3: "coincident source points (no spread)",
+    4: "collinear source points (rotation about the line undetermined)",
+    5: "coincident or collinear destination points",
+    6: "non-positive scale ({scale:g})",
+}
 
-    Returns R (B, 3, 3), t (B, 3), scale (B,), ok (B,), with the same degeneracy tests as
-    :func:`_fit` (a failed problem keeps the identity).
+
+class _BatchFit(NamedTuple):
+    """B weighted Umeyama fits: R (B, 3, 3), t (B, 3), scale (B,) (the identity where a check
+    failed), code (B,) int (see ``_FIT_FAILURES``), used (B,) points with weight > 0, raw_scale (B,)."""
+
+    R: np.ndarray
+    t: np.ndarray
+    scale: np.ndarray
+    code: np.ndarray
+    used: np.ndarray
+    raw_scale: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.code == 0
+
+
+def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool) -> _BatchFit:
+    """Weighted Umeyama on B problems at once: (B, N, 3) points, (B, N) weights (padding has weight 0).
+
+    One implementation for :func:`umeyama` (B = 1) and RANSAC's stacked refits.
     """
     B = src.shape[0]
     used = np.count_nonzero(w > 0, axis=1)
@@ -273,27 +280,28 @@ def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool
     wsc_t = (sc * w[..., None]).transpose(0, 2, 1)
     cov_src = (wsc_t @ sc) / W[:, None, None]
     cross = ((dc * w[..., None]).transpose(0, 2, 1) @ sc) / W[:, None, None]
-    # one overflowing problem must fail alone (as in _fit), not raise LinAlgError for the stack
+    # one overflowing problem must fail alone (code 2), not raise LinAlgError for the whole stack
     finite = np.isfinite(cov_src).all((1, 2)) & np.isfinite(cross).all((1, 2))
     cov_src[~finite] = 0.0
     cross[~finite] = 0.0
-    ev = np.linalg.eigvalsh(cov_src)[:, ::-1]
-    U, S, Vt = np.linalg.svd(cross)
-    ok = finite & (used >= 3) & (ev[:, 0] > COINCIDENT_TOL**2)
-    ok &= ev[:, 1] > (COLLINEAR_TOL**2) * ev[:, 0]
-    ok &= (S[:, 0] > 0) & (S[:, 1] > (COLLINEAR_TOL**2) * S[:, 0])
+    ev = np.linalg.eigvalsh(cov_src)[:, ::-1]  # descending variances
+    U, S, Vt = np.linalg.svd(cross)  # cross is Sigma_xy of Umeyama (dst x src^T)
     D = np.ones((B, 3))
     D[:, 2] = np.where(_det3(U) * _det3(Vt) >= 0, 1.0, -1.0)
     R = (U * D[:, None, :]) @ Vt
-    if with_scale:
-        scale = (S * D).sum(1) / np.where(ev.sum(1) > 0, ev.sum(1), 1.0)
-        ok &= np.isfinite(scale) & (scale > 0)
-    else:
-        scale = np.ones(B)
-    scale = np.where(ok, scale, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        raw_scale = (S * D).sum(1) / ev.sum(1) if with_scale else np.ones(B)
+    failed = [used < 3, ~finite, ev[:, 0] <= COINCIDENT_TOL**2, ev[:, 1] <= (COLLINEAR_TOL**2) * ev[:, 0],
+              (S[:, 0] <= 0) | (S[:, 1] <= (COLLINEAR_TOL**2) * S[:, 0]),
+              ~(np.isfinite(raw_scale) & (raw_scale > 0))]
+    code = np.zeros(B, int)
+    for k in range(len(failed), 0, -1):  # the first failed check wins
+        code[failed[k - 1]] = k
+    ok = code == 0
+    scale = np.where(ok, raw_scale, 1.0)
     R = np.where(ok[:, None, None], R, np.eye(3))
     t = np.where(ok[:, None], mu_d - scale[:, None] * (R @ mu_s[..., None])[..., 0], 0.0)
-    return R, t, scale, ok
+    return _BatchFit(R, t, scale, code, used, raw_scale)
 
 
 def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold: float = 0.3,
@@ -389,21 +397,21 @@ def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold
     have = np.zeros(L, bool)  # a refit succeeded at least once
     regR, regt, regs = np.tile(np.eye(3), (L, 1, 1)), np.zeros((L, 3)), np.ones(L)
     active = good.any(1)
+    r2_final = np.full((L, N), np.inf)  # squared residuals of each pair's latest refit (read where one succeeded)
     for _ in range(5):
         act = active & (inl.sum(1) >= 3)
         if not act.any():
             break
-        cR, ct, cs, cok = _fit_batch(Pa, Qa, np.where(inl, Wv, 0.0), with_scale)
-        upd = act & cok
-        regR[upd], regt[upd], regs[upd] = cR[upd], ct[upd], cs[upd]
+        refit = _fit_batch(Pa, Qa, np.where(inl, Wv, 0.0), with_scale)
+        upd = act & refit.ok
+        regR[upd], regt[upd], regs[upd] = refit.R[upd], refit.t[upd], refit.scale[upd]
         have |= upd
         res = Qa - (regs[:, None, None] * (Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
-        new_inl = ((res * res).sum(2) < th2) & usable
+        r2_final = (res * res).sum(2)
+        new_inl = (r2_final < th2) & usable
         changed = (new_inl != inl).any(1)
         inl = np.where((upd & changed)[:, None], new_inl, inl)
         active = upd & changed
-    res = Qa - (regs[:, None, None] * (Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
-    r2_final = (res * res).sum(2)
     for i, (b, n_all, idx, *_rest) in enumerate(live):  # rmse over the final inliers, weighted
         n = len(idx)
         mask = np.zeros(n_all, dtype=bool)
