@@ -29,6 +29,7 @@ def heading_counts(world: Path, perception, config):
     """{(truth motion, PLOT motion): [within 30 deg, flipped, other]} over every window of ``world``,
     and the per-frame truth and PLOT objects (for the KITTI evaluator)."""
     from plot_train.data.synthetic.loader import list_sequences, load_truth, sequence_windows
+    from plot_train.geometry.rotations import wrap_angle
     from plot_train.plot.pipeline import label_window
 
     counts: dict[tuple[str, str], list[int]] = {}
@@ -50,7 +51,7 @@ def heading_counts(world: Path, perception, config):
                     if d[k] >= NEAR_M:
                         continue
                     tid, g = cars[k]
-                    err = abs((o.ry - g.ry + np.pi) % (2 * np.pi) - np.pi)
+                    err = abs(wrap_angle(o.ry - g.ry))
                     kind = "moving" if truth.moving[index[int(tid)]] else "static"
                     slot = 0 if err < np.radians(GOOD_DEG) else 1 if err > np.radians(FLIP_DEG) else 2
                     counts.setdefault((kind, state), [0, 0, 0])[slot] += 1
