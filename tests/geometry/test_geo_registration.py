@@ -113,6 +113,12 @@ def test_degenerate_input_is_a_flagged_failure(src, dst, weights, needle):
         assert reg.rmse == float("inf")
 
 
+def test_overflowing_points_fail_instead_of_raising():
+    src = np.random.default_rng(0).normal(size=(10, 3)) * 1e160  # squares overflow to inf
+    for reg in (umeyama(src, src), umeyama(src, src, with_scale=True)):
+        assert not reg.ok and "non-finite covariance" in reg.reason
+
+
 def test_collinear_destination_fails():
     src = np.random.default_rng(0).normal(size=(10, 3))
     dst = np.outer(np.arange(10.0), [1, 0, 0])
