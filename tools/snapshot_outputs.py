@@ -34,7 +34,7 @@ from pathlib import Path
 TIMING_KEYS = ("seconds", "elapsed", "wall", "time", "duration", "timestamp", "date", "images_per_s",
                "windows_per_s", "frames_per_s")
 SKIP_SUFFIXES = (".png", ".ckpt", ".lock")
-SKIP_NAMES = ("report.md", "hparams.yaml", "metrics.csv")
+SKIP_NAMES = ("report.md", "hparams.yaml", "metrics.csv", "snapshot.log")
 
 
 def _is_timing(key: str) -> bool:
