@@ -304,29 +304,41 @@ def _fit_batch(src: np.ndarray, dst: np.ndarray, w: np.ndarray, with_scale: bool
     return _BatchFit(R, t, scale, code, used, raw_scale)
 
 
-def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold: float = 0.3,
-                         iterations: int = 200, seeds: list[int] | None = None,
-                         min_inliers: int = 3) -> list[Registration]:
-    """:func:`ransac_umeyama` on many pairs at once: ``pairs`` of (src, dst) or (src, dst, weights).
+@dataclass
+class _LivePair:
+    """One pair of a batch that passed the input checks: its usable rows and RANSAC draws."""
 
-    The same steps, conventions and failure values, and the same random draws for the same seed
-    (``seeds[i]`` for pair i; default 0, 1, ..., B - 1); :func:`ransac_umeyama` is this function
-    on one pair. Which pairs share a batch can change results only at the level of rounding (an
-    inlier within rounding of the threshold may flip). The hypotheses of all pairs are fitted,
-    ranked and refitted in a few stacked array operations: for PLOT's 8-20 object registrations
-    per reference frame this is several times faster than a Python loop over ~60 small NumPy
-    calls each (docs/bench/plot.md).
-    """
-    B = len(pairs)
-    seeds = list(range(B)) if seeds is None else list(seeds)
-    if len(seeds) != B:
-        raise ValueError(f"seeds: expected {B} seeds, one per pair, got {len(seeds)}")
-    out: list[Registration | None] = [None] * B
+    b: int  # index of the pair in the batch
+    n_all: int  # rows of the input (the inlier mask's length)
+    idx: np.ndarray  # rows with positive weight
+    p_all: np.ndarray  # (n, 3) usable source points
+    q_all: np.ndarray  # (n, 3) usable destination points
+    w_v: np.ndarray  # (n,) their weights
+    p: np.ndarray  # (n, 3) centred source points
+    q: np.ndarray  # (n, 3) centred destination points
+    samples: np.ndarray  # (K, 3) triplet indices
+    sub: np.ndarray  # indices of the scoring subset
+
+
+@dataclass
+class _Stack:
+    """The live pairs padded into stacked arrays (0 weight = padding)."""
+
+    P: np.ndarray  # (L, N, 3) centred source points
+    Q: np.ndarray
+    Pa: np.ndarray  # (L, N, 3) source points as given
+    Qa: np.ndarray
+    Wv: np.ndarray  # (L, N) weights of the usable rows
+    Ws: np.ndarray  # (L, M) weights of the scoring subset
+    S3: np.ndarray  # (L, K, 3, 3) source triplets
+    D3: np.ndarray
+    Fp: np.ndarray  # (L, M, 18) point features of the scoring subset
+
+
+def _check_pairs(pairs, threshold, K, seeds, out) -> list[_LivePair]:
+    """Validate each pair (failures go straight into ``out``) and draw its hypotheses."""
     bad_threshold = not (threshold > 0 and np.isfinite(threshold))
-    min_inliers = max(3, int(min_inliers))
-    th2 = float(threshold) ** 2 if not bad_threshold else 0.0
-    K = max(1, int(iterations))
-    live = []  # (b, n_all, idx, p_all, q_all, w_v, p, q, samples, sub)
+    live = []
     for b, pair in enumerate(pairs):
         src, dst, w, err = _prepare(pair[0], pair[1], pair[2] if len(pair) > 2 else None)
         if err:
@@ -349,29 +361,31 @@ def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold
         # hypotheses are ranked on a seeded subset of at most _SCORE_POINTS points (plenty to
         # tell inlier fractions apart)
         sub = np.sort(rng.choice(n, _SCORE_POINTS, replace=False)) if n > _SCORE_POINTS else np.arange(n)
-        live.append((b, src.shape[0], idx, p_all, q_all, w[idx], p, q, samples, sub))
-    if not live:
-        return out  # type: ignore[return-value]
+        live.append(_LivePair(b, src.shape[0], idx, p_all, q_all, w[idx], p, q, samples, sub))
+    return live
+
+
+def _stack_pairs(live: list[_LivePair], K: int) -> _Stack:
     L = len(live)
-    N = max(len(e[2]) for e in live)
-    M = max(len(e[9]) for e in live)
-    P = np.zeros((L, N, 3))
-    Q = np.zeros((L, N, 3))
-    Pa = np.zeros((L, N, 3))
-    Qa = np.zeros((L, N, 3))
-    Wv = np.zeros((L, N))  # weights of the usable rows, 0 = padding
-    Ws = np.zeros((L, M))  # weights of the scoring subset
-    S3 = np.empty((L, K, 3, 3))
-    D3 = np.empty((L, K, 3, 3))
-    Fp = np.zeros((L, M, 18))
-    for i, (_, _, idx, p_all, q_all, w_v, p, q, samples, sub) in enumerate(live):
-        n = len(idx)
-        P[i, :n], Q[i, :n], Pa[i, :n], Qa[i, :n], Wv[i, :n] = p, q, p_all, q_all, w_v
-        Ws[i, :len(sub)] = w_v[sub]
-        S3[i], D3[i] = p[samples], q[samples]
-        Fp[i, :len(sub)] = _point_features(p[sub], q[sub])
-    usable = Wv > 0
-    R, t, s, good = _fit_triplets(S3.reshape(L * K, 3, 3), D3.reshape(L * K, 3, 3), with_scale)
+    N = max(len(e.idx) for e in live)
+    M = max(len(e.sub) for e in live)
+    st = _Stack(np.zeros((L, N, 3)), np.zeros((L, N, 3)), np.zeros((L, N, 3)), np.zeros((L, N, 3)),
+                np.zeros((L, N)), np.zeros((L, M)), np.empty((L, K, 3, 3)), np.empty((L, K, 3, 3)),
+                np.zeros((L, M, 18)))
+    for i, e in enumerate(live):
+        n = len(e.idx)
+        st.P[i, :n], st.Q[i, :n], st.Pa[i, :n], st.Qa[i, :n], st.Wv[i, :n] = e.p, e.q, e.p_all, e.q_all, e.w_v
+        st.Ws[i, :len(e.sub)] = e.w_v[e.sub]
+        st.S3[i], st.D3[i] = e.p[e.samples], e.q[e.samples]
+        st.Fp[i, :len(e.sub)] = _point_features(e.p[e.sub], e.q[e.sub])
+    return st
+
+
+def _best_hypotheses(live: list[_LivePair], st: _Stack, K: int, th2: float, with_scale: bool):
+    """(good (L, K), inliers (L, N) of each pair's lowest-MSAC-cost hypothesis)."""
+    L = len(live)
+    usable = st.Wv > 0
+    R, t, s, good = _fit_triplets(st.S3.reshape(L * K, 3, 3), st.D3.reshape(L * K, 3, 3), with_scale)
     Fh = _hypothesis_features(R, t, s).reshape(L, K, 18)
     good = good.reshape(L, K)
     # MSAC cost sum_i w_i min(r_i^2, th^2), pair by pair, in products small enough that BLAS never
@@ -379,21 +393,27 @@ def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold
     # per call, 100x the work
     cost = np.empty((L, K))
     for i, e in enumerate(live):
-        m = len(e[9])
+        m = len(e.sub)
         rows = max(1, _BLOCK // m)
-        fp = Fp[i, :m]
+        fp = st.Fp[i, :m]
         for k0 in range(0, K, rows):
             r2 = Fh[i, k0:k0 + rows] @ fp.T  # (rows, m) squared residuals
             np.clip(r2, 0.0, th2, out=r2)
-            cost[i, k0:k0 + rows] = r2 @ Ws[i, :m]
+            cost[i, k0:k0 + rows] = r2 @ st.Ws[i, :m]
     cost[~good] = np.inf
     best = np.argmin(cost, axis=1)
     Rb = R.reshape(L, K, 3, 3)[np.arange(L), best]
     tb = t.reshape(L, K, 3)[np.arange(L), best]
     sb = s.reshape(L, K)[np.arange(L), best]
-    res = Q - (sb[:, None, None] * (P @ Rb.transpose(0, 2, 1)) + tb[:, None])
+    res = st.Q - (sb[:, None, None] * (st.P @ Rb.transpose(0, 2, 1)) + tb[:, None])
     inl = ((res * res).sum(2) < th2) & usable
+    return good, inl
 
+
+def _refine(st: _Stack, good: np.ndarray, inl: np.ndarray, th2: float, with_scale: bool):
+    """Up to 5 weighted refits on the inliers: (R, t, scale, refit succeeded, inliers, squared residuals)."""
+    L, N = st.Wv.shape
+    usable = st.Wv > 0
     have = np.zeros(L, bool)  # a refit succeeded at least once
     regR, regt, regs = np.tile(np.eye(3), (L, 1, 1)), np.zeros((L, 3)), np.ones(L)
     active = good.any(1)
@@ -402,34 +422,65 @@ def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold
         act = active & (inl.sum(1) >= 3)
         if not act.any():
             break
-        refit = _fit_batch(Pa, Qa, np.where(inl, Wv, 0.0), with_scale)
+        refit = _fit_batch(st.Pa, st.Qa, np.where(inl, st.Wv, 0.0), with_scale)
         upd = act & refit.ok
         regR[upd], regt[upd], regs[upd] = refit.R[upd], refit.t[upd], refit.scale[upd]
         have |= upd
-        res = Qa - (regs[:, None, None] * (Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
+        res = st.Qa - (regs[:, None, None] * (st.Pa @ regR.transpose(0, 2, 1)) + regt[:, None])
         r2_final = (res * res).sum(2)
         new_inl = (r2_final < th2) & usable
         changed = (new_inl != inl).any(1)
         inl = np.where((upd & changed)[:, None], new_inl, inl)
         active = upd & changed
-    for i, (b, n_all, idx, *_rest) in enumerate(live):  # rmse over the final inliers, weighted
-        n = len(idx)
-        mask = np.zeros(n_all, dtype=bool)
+    return regR, regt, regs, have, inl, r2_final
+
+
+def ransac_umeyama_batch(pairs: list[tuple], with_scale: bool = False, threshold: float = 0.3,
+                         iterations: int = 200, seeds: list[int] | None = None,
+                         min_inliers: int = 3) -> list[Registration]:
+    """:func:`ransac_umeyama` on many pairs at once: ``pairs`` of (src, dst) or (src, dst, weights).
+
+    The same steps, conventions and failure values, and the same random draws for the same seed
+    (``seeds[i]`` for pair i; default 0, 1, ..., B - 1); :func:`ransac_umeyama` is this function
+    on one pair. Which pairs share a batch can change results only at the level of rounding (an
+    inlier within rounding of the threshold may flip). The hypotheses of all pairs are fitted,
+    ranked and refitted in a few stacked array operations: for PLOT's 8-20 object registrations
+    per reference frame this is several times faster than a Python loop over ~60 small NumPy
+    calls each (docs/bench/plot.md).
+    """
+    B = len(pairs)
+    seeds = list(range(B)) if seeds is None else list(seeds)
+    if len(seeds) != B:
+        raise ValueError(f"seeds: expected {B} seeds, one per pair, got {len(seeds)}")
+    out: list[Registration | None] = [None] * B
+    min_inliers = max(3, int(min_inliers))
+    bad_threshold = not (threshold > 0 and np.isfinite(threshold))
+    th2 = float(threshold) ** 2 if not bad_threshold else 0.0
+    K = max(1, int(iterations))
+    live = _check_pairs(pairs, threshold, K, seeds, out)
+    if not live:
+        return out  # type: ignore[return-value]
+    st = _stack_pairs(live, K)
+    good, inl = _best_hypotheses(live, st, K, th2, with_scale)
+    regR, regt, regs, have, inl, r2_final = _refine(st, good, inl, th2, with_scale)
+    for i, e in enumerate(live):  # rmse over the final inliers, weighted
+        n = len(e.idx)
+        mask = np.zeros(e.n_all, dtype=bool)
         if not good[i].any():
-            out[b] = Registration.failure("every sampled triplet was degenerate (coincident or collinear points)",
-                                          inliers=mask)
+            out[e.b] = Registration.failure("every sampled triplet was degenerate (coincident or collinear points)",
+                                            inliers=mask)
             continue
         li = inl[i, :n]
-        mask[idx[li]] = True
+        mask[e.idx[li]] = True
         count = int(np.count_nonzero(li))
         if not have[i]:
-            out[b] = Registration.failure(
+            out[e.b] = Registration.failure(
                 f"no non-degenerate refit on the best hypothesis' {count} inliers", inliers=mask)
         elif count < min_inliers:
-            out[b] = Registration.failure(f"only {count} inliers (< min_inliers={min_inliers})", inliers=mask)
+            out[e.b] = Registration.failure(f"only {count} inliers (< min_inliers={min_inliers})", inliers=mask)
         else:
-            wi = Wv[i, :n][li]
+            wi = st.Wv[i, :n][li]
             rmse = float(np.sqrt((wi * r2_final[i, :n][li]).sum() / wi.sum()))
-            out[b] = Registration(R=regR[i].copy(), t=regt[i].copy(), scale=float(regs[i]), ok=True, reason="",
-                                  inliers=mask, rmse=rmse)
+            out[e.b] = Registration(R=regR[i].copy(), t=regt[i].copy(), scale=float(regs[i]), ok=True, reason="",
+                                    inliers=mask, rmse=rmse)
     return out  # type: ignore[return-value]

@@ -299,6 +299,92 @@ def _collides(fp: np.ndarray, others: list[np.ndarray]) -> bool:
     return any(_overlap(fp, o) for o in others)
 
 
+def _parked_path(rng, road, side, T, s_lo, s_hi):
+    """(cls, dims, x, z, ry) of a car parked on ``side``'s kerb, or None where that side has no parking."""
+    style = road.park_style[0 if side < 0 else 1]
+    if style == "none":
+        return None
+    cls = "Car"
+    dims = _sample_dims(rng, cls)
+    s = rng.uniform(s_lo, s_hi)
+    edge = abs(road.edge(side))
+    if style == "aligned":
+        o = side * (edge - 1.15)
+        rel = 0.0 if rng.random() < 0.85 else np.pi
+    else:
+        rel = side * np.deg2rad(rng.uniform(35, 60)) + (np.pi if rng.random() < 0.5 else 0.0)
+        o = side * (edge - 2.3)
+    ss = np.full(T, s)
+    oo = np.full(T, o)
+    x, z, h = road_to_world(road, ss, oo)
+    ry = wrap_angle(h + rel + (np.pi if side < 0 and style == "aligned" and rng.random() < 0.3 else 0.0))
+    return cls, dims, x, z, ry
+
+
+def _moving_path(rng, cfg, road, side, t, s_ego, s_lo, s_hi):
+    """(cls, dims, x, z, ry) of a car driving in a lane on ``side`` (some follow the ego car, some change lanes)."""
+    T = cfg.frames
+    hl = road.half_lanes
+    cls = "Car"
+    dims = _sample_dims(rng, cls)
+    lane = int(rng.integers(hl))
+    direction = side
+    v = rng.uniform(3.0, 15.0)
+    o_lane = side * LANE_WIDTH * (lane + 0.5)
+    if direction > 0 and lane == 0 and rng.random() < 0.5:
+        # a car ahead in the ego lane that follows at a slowly varying gap
+        gap = rng.uniform(12.0, 40.0) + 3.0 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
+        ss = s_ego + gap
+    else:
+        s0 = rng.uniform(s_lo, s_hi) if direction > 0 else rng.uniform(s_lo + 40, s_hi + 80)
+        ss = s0 + direction * v * t
+    oo = np.full(T, o_lane)
+    if hl > 1 and rng.random() < 0.35 and T > 20:
+        # lane change ("turning"): the car swerves smoothly into the neighbouring lane
+        t0 = int(rng.integers(0, T - 10))
+        other = side * LANE_WIDTH * ((1 - lane) + 0.5)
+        oo = o_lane + _smoothstep((np.arange(T) - t0) / (2.5 * cfg.fps)) * (other - o_lane)
+    x, z, h = road_to_world(road, ss, oo)
+    lat = np.arctan2(_grad(oo), np.maximum(np.abs(_grad(ss)), 1e-3))
+    ry = wrap_angle(h + lat if direction > 0 else h + np.pi - lat)
+    return cls, dims, x, z, ry
+
+
+def _pedestrian_path(rng, road, side, kind, t, s_lo, s_hi):
+    """(cls, dims, x, z, ry) of a pedestrian walking or standing on ``side``'s sidewalk."""
+    T = len(t)
+    cls = "Pedestrian"
+    dims = _sample_dims(rng, cls)
+    edge = abs(road.edge(side))
+    o = side * (edge + rng.uniform(1.1, max(1.2, road.sidewalk - 0.5)))
+    s = rng.uniform(s_lo, s_hi)
+    if kind == "walking":
+        v = rng.uniform(0.8, 1.8) * rng.choice([-1.0, 1.0])
+        ss = s + v * t
+        oo = np.full(T, o)
+        x, z, h = road_to_world(road, ss, oo)
+        ry = wrap_angle(h if v > 0 else h + np.pi)
+    else:
+        ss, oo = np.full(T, s), np.full(T, o)
+        x, z, h = road_to_world(road, ss, oo)
+        ry = wrap_angle(np.full(T, rng.uniform(-np.pi, np.pi)))
+    return cls, dims, x, z, ry
+
+
+def _cyclist_path(rng, road, side, t, s_lo, s_hi):
+    """(cls, dims, x, z, ry) of a cyclist along the outer edge of a driving lane on ``side``."""
+    cls = "Cyclist"
+    dims = _sample_dims(rng, cls)
+    v = rng.uniform(3.0, 7.0)
+    o = side * (road.half_lanes * LANE_WIDTH - 0.7)
+    s0 = rng.uniform(s_lo, s_hi)
+    ss = s0 + side * v * t
+    oo = np.full(len(t), o)
+    x, z, h = road_to_world(road, ss, oo)
+    ry = wrap_angle(h if side > 0 else h + np.pi)
+    return cls, dims, x, z, ry
+
+
 def _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw) -> list[Agent]:
     T = cfg.frames
     t = np.arange(T) / cfg.fps
@@ -308,79 +394,22 @@ def _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw) -> list[Agent]:
     kinds = ["parked", "moving", "walking", "standing", "cycling"]
     probs = np.array([0.36, 0.28, 0.18, 0.08, 0.10])
     agents: list[Agent] = []
-    hl = road.half_lanes
     tries = 0
     while len(agents) < cfg.n_objects and tries < cfg.n_objects * 60:
         tries += 1
         kind = str(rng.choice(kinds, p=probs))
         side = int(rng.choice([-1, 1]))
         if kind == "parked":
-            style = road.park_style[0 if side < 0 else 1]
-            if style == "none":
+            path = _parked_path(rng, road, side, T, s_lo, s_hi)
+            if path is None:
                 continue
-            cls = "Car"
-            dims = _sample_dims(rng, cls)
-            s = rng.uniform(s_lo, s_hi)
-            edge = abs(road.edge(side))
-            if style == "aligned":
-                o = side * (edge - 1.15)
-                rel = 0.0 if rng.random() < 0.85 else np.pi
-            else:
-                rel = side * np.deg2rad(rng.uniform(35, 60)) + (np.pi if rng.random() < 0.5 else 0.0)
-                o = side * (edge - 2.3)
-            ss = np.full(T, s)
-            oo = np.full(T, o)
-            x, z, h = road_to_world(road, ss, oo)
-            ry = wrap_angle(h + rel + (np.pi if side < 0 and style == "aligned" and rng.random() < 0.3 else 0.0))
         elif kind == "moving":
-            cls = "Car"
-            dims = _sample_dims(rng, cls)
-            lane = int(rng.integers(hl))
-            direction = side
-            v = rng.uniform(3.0, 15.0)
-            o_lane = side * LANE_WIDTH * (lane + 0.5)
-            if direction > 0 and lane == 0 and rng.random() < 0.5:
-                # a car ahead in the ego lane that follows at a slowly varying gap
-                gap = rng.uniform(12.0, 40.0) + 3.0 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
-                ss = s_ego + gap
-            else:
-                s0 = rng.uniform(s_lo, s_hi) if direction > 0 else rng.uniform(s_lo + 40, s_hi + 80)
-                ss = s0 + direction * v * t
-            oo = np.full(T, o_lane)
-            if hl > 1 and rng.random() < 0.35 and T > 20:
-                # lane change ("turning"): the car swerves smoothly into the neighbouring lane
-                t0 = int(rng.integers(0, T - 10))
-                other = side * LANE_WIDTH * ((1 - lane) + 0.5)
-                oo = o_lane + _smoothstep((np.arange(T) - t0) / (2.5 * cfg.fps)) * (other - o_lane)
-            x, z, h = road_to_world(road, ss, oo)
-            lat = np.arctan2(_grad(oo), np.maximum(np.abs(_grad(ss)), 1e-3))
-            ry = wrap_angle(h + lat if direction > 0 else h + np.pi - lat)
+            path = _moving_path(rng, cfg, road, side, t, s_ego, s_lo, s_hi)
         elif kind in ("walking", "standing"):
-            cls = "Pedestrian"
-            dims = _sample_dims(rng, cls)
-            edge = abs(road.edge(side))
-            o = side * (edge + rng.uniform(1.1, max(1.2, road.sidewalk - 0.5)))
-            s = rng.uniform(s_lo, s_hi)
-            if kind == "walking":
-                v = rng.uniform(0.8, 1.8) * rng.choice([-1.0, 1.0])
-                ss = s + v * t
-                oo = np.full(T, o)
-                x, z, h = road_to_world(road, ss, oo)
-                ry = wrap_angle(h if v > 0 else h + np.pi)
-            else:
-                ss, oo = np.full(T, s), np.full(T, o)
-                x, z, h = road_to_world(road, ss, oo)
-                ry = wrap_angle(np.full(T, rng.uniform(-np.pi, np.pi)))
-        else:  # cycling, along the outer edge of a driving lane
-            cls = "Cyclist"
-            dims = _sample_dims(rng, cls)
-            v = rng.uniform(3.0, 7.0)
-            o = side * (hl * LANE_WIDTH - 0.7)
-            s0 = rng.uniform(s_lo, s_hi)
-            ss = s0 + side * v * t
-            oo = np.full(T, o)
-            x, z, h = road_to_world(road, ss, oo)
-            ry = wrap_angle(h if side > 0 else h + np.pi)
+            path = _pedestrian_path(rng, road, side, kind, t, s_lo, s_hi)
+        else:  # cycling
+            path = _cyclist_path(rng, road, side, t, s_lo, s_hi)
+        cls, dims, x, z, ry = path
         ry = np.broadcast_to(np.asarray(ry, dtype=np.float64), (T,)).copy()
         fp = _footprint_corners(np.asarray(x, float), np.asarray(z, float), ry, dims[2], dims[1], 0.25)
         if _collides(fp, occupied):
