@@ -57,7 +57,11 @@ def file_digest(path: Path, work: str) -> str:
     data = path.read_bytes()
     if path.suffix == ".json":
         try:
-            data = json.dumps(_scrub(json.loads(data), work), sort_keys=True).encode()
+            obj = json.loads(data)
+            if "label_cache" in path.parts and isinstance(obj, dict):
+                # the entry's own key and checksum hash the absolute world path
+                obj = {k: v for k, v in obj.items() if k not in ("key", "sha256")}
+            data = json.dumps(_scrub(obj, work), sort_keys=True).encode()
         except ValueError:
             pass
     elif path.suffix in (".txt", ".md", ".yaml", ".csv"):
