@@ -12,7 +12,8 @@ What it runs (through the ``plot-train`` command line only, so the same script w
     4. ``plot-train demo --quick`` (label cache, training, standalone comparison), unless
        ``--skip-demo``.
 
-Manifest: one sha256 per output file (PNG pictures and ``report.md`` files, which hold wall-clock
+Manifest: one sha256 per output file (label-cache entries are listed by body, since their names
+hash the absolute world path) (PNG pictures and ``report.md`` files, which hold wall-clock
 times, are left out); JSON files are hashed after dropping keys that hold timings (``seconds*``,
 ``*_s``, ``elapsed``, ``wall``, ``time``) and absolute paths of the work folder are replaced by
 ``<WORK>``, so two work folders compare.
@@ -56,7 +57,11 @@ def file_digest(path: Path, work: str) -> str:
     data = path.read_bytes()
     if path.suffix == ".json":
         try:
-            data = json.dumps(_scrub(json.loads(data), work), sort_keys=True).encode()
+            obj = json.loads(data)
+            if "label_cache" in path.parts and isinstance(obj, dict):
+                # the entry's own key and checksum hash the absolute world path
+                obj = {k: v for k, v in obj.items() if k not in ("key", "sha256")}
+            data = json.dumps(_scrub(obj, work), sort_keys=True).encode()
         except ValueError:
             pass
     elif path.suffix in (".txt", ".md", ".yaml", ".csv"):
@@ -73,7 +78,12 @@ def manifest(root: Path) -> dict[str, str]:
         rel = path.relative_to(root).as_posix()
         if "/lightning_logs/" in f"/{rel}" or rel.startswith("world/") or "/world/" in rel:
             continue
-        out[rel] = file_digest(path, work)
+        digest = file_digest(path, work)
+        if "label_cache/" in rel:
+            # a cache entry's name hashes the window identity, which holds the world's absolute path:
+            # entries are compared by their bodies (a run in the same --work folder compares names too)
+            rel = rel.split("label_cache/")[0] + "label_cache/body:" + digest
+        out[rel] = digest
     return out
 
 

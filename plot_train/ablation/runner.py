@@ -205,4 +205,7 @@ def label_accuracy(gt, gt_moving, labels: dict, names: list[str], classes) -> di
 
 def ap_row(js: dict, cls: str = "Car", iou: str = "0.3") -> dict:
     """{"3d": [E, M, H], "bev": [E, M, H]} (R40, %) of one class and IoU from a KITTI AP JSON."""
-    return {"3d": js[cls]["3d"]["R40"][iou], "bev": js[cls]["bev"]["R40"][iou]}
+    from plot_train.eval.ap_result import APResult
+
+    ap = APResult.from_json(js)
+    return {"3d": list(ap.ap(cls, "3d", float(iou), "R40")), "bev": list(ap.ap(cls, "bev", float(iou), "R40"))}

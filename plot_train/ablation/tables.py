@@ -85,17 +85,19 @@ AP_HEADER = ["AP_3D@0.3 Easy", "Mod.", "Hard", "AP_BEV@0.3 Easy", "Mod.", "Hard"
 
 def _metrics(ctx: Context, vr, extra: dict | None = None, with_accuracy: bool = False) -> dict:
     from plot_train.ablation.runner import ap_row, kitti_ap, label_accuracy
+    from plot_train.eval.ap_result import APResult
 
     seqs, gt, moving, names = ctx.bench()
     cfg = ctx.config
     js = kitti_ap(gt, vr.labels, names, cfg.world.height, cfg.classes)
+    ap = APResult.from_json(js)
     row = {"name": vr.name}
     for iou in ("0.3", "0.5"):
         r = ap_row(js, "Car", iou)
         row[f"AP_3D@{iou}"], row[f"AP_BEV@{iou}"] = r["3d"], r["bev"]
-    if "Pedestrian" in js:
-        row["pedestrian"] = {f"AP_{m.upper() if m == '3d' else 'BEV'}@{iou}": js["Pedestrian"][m]["R40"][iou]
-                             for m in ("3d", "bev") for iou in ("0.3", "0.5")}
+    if "Pedestrian" in ap.classes:
+        row["pedestrian"] = {f"AP_{m.upper() if m == '3d' else 'BEV'}@{iou}": list(ap.ap("Pedestrian", m, iou, "R40"))
+                             for m in ("3d", "bev") for iou in (0.3, 0.5)}
     row["labels"] = int(sum(len(v) for v in vr.labels.values()))
     row["frames"] = vr.frames
     row["seconds_geometry_per_frame"] = vr.seconds_geometry / max(vr.frames, 1)
@@ -334,6 +336,7 @@ def table_standalone(ctx: Context):
     import dataclasses
 
     from plot_train.ablation.bench_set import ensure_world
+    from plot_train.eval.ap_result import APResult
     from plot_train.train.config import load_config, replace
     from plot_train.train.experiment import run_standalone
 
@@ -351,10 +354,13 @@ def table_standalone(ctx: Context):
     nums = res["numbers"]
     rows, md_rows = [], []
     for key, name, trained in (("raw", "raw PLOT labels", False), ("trained", "detector trained on them", True)):
-        full = nums[f"{key}_full"]["Car"]
-        row = {"name": name, "trained": trained, "AP_3D@0.3": full["3d"]["R40"]["0.3"],
-               "AP_BEV@0.3": full["bev"]["R40"]["0.3"], "AP_3D@0.5": full["3d"]["R40"].get("0.5"),
-               "AP_BEV@0.5": full["bev"]["R40"].get("0.5"), "val_frames": nums["val_frames"]}
+        full = APResult.from_json(nums[f"{key}_full"], f"run_standalone numbers[{key + '_full'!r}]")
+        has_05 = 0.5 in full.iou_thresholds("Car")
+        row = {"name": name, "trained": trained, "AP_3D@0.3": list(full.ap("Car", "3d", 0.3, "R40")),
+               "AP_BEV@0.3": list(full.ap("Car", "bev", 0.3, "R40")),
+               "AP_3D@0.5": list(full.ap("Car", "3d", 0.5, "R40")) if has_05 else None,
+               "AP_BEV@0.5": list(full.ap("Car", "bev", 0.5, "R40")) if has_05 else None,
+               "val_frames": nums["val_frames"]}
         rows.append(row)
         p3d, pbev = paper.TAB5_STANDALONE["trained" if trained else "raw labels"]
         md_rows.append(["yes" if trained else "no", "yes"] + _ap_cells(row, p3d, pbev))

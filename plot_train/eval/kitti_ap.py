@@ -35,7 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plot_train.data.kitti.objects import KittiObject
 from plot_train.eval import kitti_match
+from plot_train.eval.ap_result import APResult, Triple
 from plot_train.eval.labelset import LabelSet
 from plot_train.geometry.iou import pairwise_overlap
 
@@ -46,6 +48,7 @@ MAX_TRUNCATION = (0.15, 0.3, 0.5)  # devkit MAX_TRUNCATION
 N_SAMPLE_PTS = 41  # devkit N_SAMPLE_PTS
 NEIGHBOURS = {"car": ("van",), "pedestrian": ("person_sitting",)}  # devkit cleanData
 METRICS = ("bbox", "bev", "3d")  # AOS rides on bbox
+_METRIC_NAME = {"bbox": "2d", "bev": "bev", "3d": "3d"}  # config / devkit name -> APResult's
 DEFAULT_RANGES = ((0.0, 30.0), (30.0, 50.0), (50.0, math.inf))
 
 
@@ -118,31 +121,39 @@ class CurveResult:
 
 @dataclass
 class KittiEvalResult:
-    """All curves; ``curves[(class, metric, iou_label, difficulty, range_label)]``."""
+    """All curves; ``curves[(class, metric, iou_label, difficulty, range_label)]``.
+
+    Read AP values with :meth:`ap` (or :meth:`ap_result` for the whole typed table).
+    """
 
     config: KittiEvalConfig
     curves: dict = field(default_factory=dict)
 
-    def to_json(self, range_label: str | None = None) -> dict:
-        """``{class: {"3d"|"bev"|"bbox"|"aos": {"R40"|"R11": {iou_label: [easy, mod, hard]}}}}`` in %."""
-        out: dict = {}
-        metric_order = [m for m in ("3d", "bev", "bbox") if m in self.config.metrics]
+    def ap_result(self, range_label: str | None = None) -> APResult:
+        """AP in percent of every class / metric / IoU / recall sampling of one range bin (None: all)."""
+        metrics = [m for m in ("3d", "bev", "bbox") if m in self.config.metrics]
+        names = [_METRIC_NAME[m] for m in metrics] + (["aos"] if "bbox" in self.config.metrics else [])
+        ious, values = {}, {}
         for cls in self.config.classes:
-            entry: dict = {}
-            for metric in metric_order:
-                entry[metric] = {"R40": {}, "R11": {}}
-            if "bbox" in self.config.metrics:
-                entry["aos"] = {"R40": {}, "R11": {}}
-            for metric in metric_order:
-                for _, lab in self.config.thresholds_for(cls):
+            ious[cls] = tuple(self.config.thresholds_for(cls))
+            for metric in metrics:
+                for _, lab in ious[cls]:
                     cs = [self.curves[(cls, metric, lab, d, range_label)] for d in DIFFICULTIES]
-                    entry[metric]["R40"][lab] = [_r(c.ap_r40) for c in cs]
-                    entry[metric]["R11"][lab] = [_r(c.ap_r11) for c in cs]
+                    values[(cls, _METRIC_NAME[metric], "R40", lab)] = tuple(_r(c.ap_r40) for c in cs)
+                    values[(cls, _METRIC_NAME[metric], "R11", lab)] = tuple(_r(c.ap_r11) for c in cs)
                     if metric == "bbox":
-                        entry["aos"]["R40"][lab] = [_r(c.aos_r40) for c in cs]
-                        entry["aos"]["R11"][lab] = [_r(c.aos_r11) for c in cs]
-            out[cls] = entry
-        return out
+                        values[(cls, "aos", "R40", lab)] = tuple(_r(c.aos_r40) for c in cs)
+                        values[(cls, "aos", "R11", lab)] = tuple(_r(c.aos_r11) for c in cs)
+        return APResult(tuple(self.config.classes), tuple(names), ious, values)
+
+    def ap(self, cls: str, metric: str, iou: float, recall: str, range_label: str | None = None) -> Triple:
+        """(easy, moderate, hard) AP in percent; see :meth:`APResult.ap` for the names."""
+        return self.ap_result(range_label).ap(cls, metric, iou, recall)
+
+    def to_json(self, range_label: str | None = None) -> dict:
+        """``{class: {"3d"|"bev"|"bbox"|"aos": {"R40"|"R11": {iou_label: [easy, mod, hard]}}}}`` in %
+        (:meth:`APResult.to_json`)."""
+        return self.ap_result(range_label).to_json()
 
 
 def _r(v: float | None) -> float | None:
@@ -268,6 +279,17 @@ def evaluate_kitti(gt: LabelSet, det: LabelSet, config: KittiEvalConfig | None =
                                        compute_aos and metric == "bbox")
                         result.curves[(cls, metric, lab, dname, rlab)] = curve
     return result
+
+
+def evaluate_frames(gt: dict[str, list[KittiObject]], pred: dict[str, list[KittiObject]],
+                    classes: tuple[str, ...] = ("Car", "Pedestrian"),
+                    iou_thresholds: tuple[float, ...] = (0.5, 0.3)) -> KittiEvalResult:
+    """KITTI AP of ``pred`` against ``gt`` ({frame id: objects}) on the frames of ``gt``, in sorted
+    id order; a frame missing from ``pred`` has no detections."""
+    ids = sorted(gt)
+    g = LabelSet.from_objects([gt[i] for i in ids], ids)
+    d = LabelSet.from_objects([pred.get(i, []) for i in ids], ids)
+    return evaluate_kitti(g, d, KittiEvalConfig(classes=tuple(classes), iou_thresholds=tuple(iou_thresholds)))
 
 
 def range_label(r: tuple[float, float]) -> str:

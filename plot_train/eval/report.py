@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+from plot_train.eval.ap_result import RECALLS
 from plot_train.eval.kitti_ap import KittiEvalResult
 
 _DIFF = ("Easy", "Mod.", "Hard")
-_NAMES = {"bev": "AP_BEV", "3d": "AP_3D", "bbox": "AP_2D", "aos": "AOS"}
+_NAMES = {"bev": "AP_BEV", "3d": "AP_3D", "2d": "AP_2D", "aos": "AOS"}
 
 
 def _fmt(v) -> str:
@@ -17,18 +18,18 @@ def paper_table(result: KittiEvalResult, recall: str = "R40", range_label: str |
 
     Classes evaluated at different IoU thresholds (``class_iou``) get a table each.
     """
-    js = result.to_json(range_label)
-    metrics = [m for m in ("bev", "3d") if m in result.config.metrics]
+    ap = result.ap_result(range_label)
+    metrics = [m for m in ("bev", "3d") if m in ap.metrics]
     groups: dict[tuple, list[str]] = {}
-    for cls in js:
-        groups.setdefault(tuple(lab for _, lab in result.config.thresholds_for(cls)), []).append(cls)
+    for cls in ap.classes:
+        groups.setdefault(ap.ious[cls], []).append(cls)
     title = f"KITTI AP ({recall}{', range ' + range_label + ' m' if range_label else ''})"
     blocks = []
-    for labs, classes in groups.items():
-        head = ["Class"] + [f"{_NAMES[m]}@{lab} {d}" for lab in labs for m in metrics for d in _DIFF]
+    for ious, classes in groups.items():
+        head = ["Class"] + [f"{_NAMES[m]}@{lab} {d}" for _, lab in ious for m in metrics for d in _DIFF]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for cls in classes:
-            row = [cls] + [_fmt(v) for lab in labs for m in metrics for v in js[cls][m][recall][lab]]
+            row = [cls] + [_fmt(v) for t, _ in ious for m in metrics for v in ap.ap(cls, m, t, recall)]
             lines.append("| " + " | ".join(row) + " |")
         blocks.append("\n".join(lines))
     return f"**{title}**\n\n" + "\n\n".join(blocks)
@@ -36,14 +37,14 @@ def paper_table(result: KittiEvalResult, recall: str = "R40", range_label: str |
 
 def full_table(result: KittiEvalResult, range_label: str | None = None) -> str:
     """Every metric, IoU and recall sampling: rows (class, metric, IoU, R40/R11), columns E/M/H."""
-    js = result.to_json(range_label)
+    ap = result.ap_result(range_label)
     lines = ["| Class | Metric | IoU | Recall | Easy | Mod. | Hard |", "|---|---|---|---|---|---|---|"]
-    for cls, entry in js.items():
-        for metric, by_recall in entry.items():
-            for recall in ("R40", "R11"):
-                for lab, vals in by_recall[recall].items():
+    for cls in ap.classes:
+        for metric in ap.metrics:
+            for recall in RECALLS:
+                for t, lab in dict.fromkeys(ap.ious[cls]):  # a threshold listed twice is one row, as in the JSON
                     lines.append(f"| {cls} | {_NAMES[metric]} | {lab} | {recall} | "
-                                 + " | ".join(_fmt(v) for v in vals) + " |")
+                                 + " | ".join(_fmt(v) for v in ap.ap(cls, metric, t, recall)) + " |")
     return "\n".join(lines)
 
 

@@ -27,18 +27,14 @@ def kitti_ap(gt: dict[str, list[KittiObject]], dt: dict[str, list[KittiObject]],
 
     Keys like ``AP3d_R40/Car/0.5/moderate``; frames in ``gt`` without detections count as empty.
     """
-    from plot_train.eval.kitti_ap import KittiEvalConfig, evaluate_kitti
-    from plot_train.eval.labelset import LabelSet
+    from plot_train.eval.kitti_ap import evaluate_frames
 
-    names = sorted(gt)
-    gts = LabelSet.from_objects([gt[n] for n in names], names)
-    dts = LabelSet.from_objects([dt.get(n, []) for n in names], names)
-    res = evaluate_kitti(gts, dts, KittiEvalConfig(classes=tuple(classes), iou_thresholds=tuple(iou_thresholds)))
+    res = evaluate_frames(gt, dt, classes, iou_thresholds).ap_result()
     out = {}
-    for cls, entry in res.to_json().items():
-        for metric, key in (("3d", "AP3d"), ("bev", "APbev"), ("bbox", "AP2d")):
-            for iou, vals in entry[metric]["R40"].items():
-                for diff, v in zip(("easy", "moderate", "hard"), vals):
+    for cls in res.classes:
+        for metric, key in (("3d", "AP3d"), ("bev", "APbev"), ("2d", "AP2d")):
+            for iou in res.iou_thresholds(cls):  # written as KittiEvalConfig's default label, str(iou)
+                for diff, v in zip(("easy", "moderate", "hard"), res.ap(cls, metric, iou, "R40")):
                     out[f"{key}_R40/{cls}/{iou}/{diff}"] = float("nan") if v is None else float(v)
     return out
 

@@ -12,13 +12,13 @@ import time
 from pathlib import Path
 
 from plot_train.data.atomic import atomic_write_json, atomic_write_text
+from plot_train.eval.kitti_ap import evaluate_frames
 from plot_train.pseudo.source import build_label_source
 from plot_train.report import Report
 from plot_train.train.config import TrainConfig
 from plot_train.train.standalone import (
     StandaloneRow,
     bev_figure,
-    evaluate_frames,
     pick_frames,
     read_ground_truth,
     standalone_table,

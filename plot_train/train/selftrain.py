@@ -137,11 +137,12 @@ def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(),
     """R rounds (module docstring). Writes OUT/selftrain.{md,json} and OUT/round_<r>/ checkpoints;
     returns the per-round table and numbers."""
     from plot_train.data.atomic import atomic_write_json, atomic_write_text
+    from plot_train.eval.kitti_ap import evaluate_frames
     from plot_train.report import Report, markdown_table
     from plot_train.train.config import replace
     from plot_train.train.experiment import label_split
     from plot_train.train.runner import fit, load_module, predict
-    from plot_train.train.standalone import evaluate_frames, read_ground_truth
+    from plot_train.train.standalone import read_ground_truth
 
     out = Path(out)
     report = Report(f"plot-train selftrain ({rounds} rounds)", out, config=cfg.to_dict())
@@ -170,8 +171,8 @@ def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(),
         res = evaluate_frames(gt_val, predict(module, cfg, val_ids), classes, ious)
         js = res.to_json()
         c0 = classes[0]
-        lab = str(ious[-1])
-        rows.append([r, stats.kept, stats.refined, stats.added, *js[c0]["3d"]["R40"][lab], *js[c0]["bev"]["R40"][lab]])
+        rows.append([r, stats.kept, stats.refined, stats.added, *res.ap(c0, "3d", ious[-1], "R40"),
+                     *res.ap(c0, "bev", ious[-1], "R40")])
         numbers.append({"round": r, "merge": dataclasses.asdict(stats), "val": js, "checkpoint": str(ckpt)})
     head = ["round", "PLOT labels", "refined", "added",
             *[f"AP_3D@{ious[-1]} {d}" for d in ("E", "M", "H")], *[f"AP_BEV@{ious[-1]} {d}" for d in ("E", "M", "H")]]

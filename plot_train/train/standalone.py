@@ -14,8 +14,7 @@ import numpy as np
 
 from plot_train.data.kitti.labels import read_label_file
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.eval.kitti_ap import KittiEvalConfig, KittiEvalResult, evaluate_kitti
-from plot_train.eval.labelset import LabelSet
+from plot_train.eval.kitti_ap import KittiEvalResult
 
 PAPER_TAB5_KITTI = {  # the paper's Tab. 5, KITTI rows (Car, R40): AP_3D@0.3 E/M/H, AP_BEV@0.3 E/M/H
     "raw PLOT labels": ([59.82, 51.00, 45.40], [62.41, 54.18, 48.44]),
@@ -26,16 +25,6 @@ PAPER_TAB5_KITTI = {  # the paper's Tab. 5, KITTI rows (Car, R40): AP_3D@0.3 E/M
 def read_ground_truth(root: str | Path, ids: list[str]) -> dict[str, list[KittiObject]]:
     """``root/label_2/<id>.txt`` for each id (KITTI object layout)."""
     return {fid: read_label_file(Path(root) / "label_2" / f"{fid}.txt") for fid in ids}
-
-
-def evaluate_frames(gt: dict[str, list[KittiObject]], pred: dict[str, list[KittiObject]],
-                    classes: tuple[str, ...] = ("Car", "Pedestrian"),
-                    iou_thresholds: tuple[float, ...] = (0.5, 0.3)) -> KittiEvalResult:
-    """KITTI AP of ``pred`` against ``gt`` on the frames of ``gt`` (a missing prediction = none)."""
-    ids = sorted(gt)
-    g = LabelSet.from_objects([gt[i] for i in ids], ids)
-    d = LabelSet.from_objects([pred.get(i, []) for i in ids], ids)
-    return evaluate_kitti(g, d, KittiEvalConfig(classes=tuple(classes), iou_thresholds=tuple(iou_thresholds)))
 
 
 @dataclass
@@ -57,8 +46,7 @@ def standalone_table(rows: list[StandaloneRow], cls: str = "Car", iou: str = "0.
         return "-" if v is None else f"{v:.2f}"
 
     for r in rows:
-        js = r.result.to_json()[cls]
-        vals = js["3d"]["R40"][iou] + js["bev"]["R40"][iou]
+        vals = r.result.ap(cls, "3d", float(iou), "R40") + r.result.ap(cls, "bev", float(iou), "R40")
         lines.append(f"| {r.name} ({cls}) | {'yes' if r.trained else 'no'} | " + " | ".join(fmt(v) for v in vals) + " |")
     if with_paper and cls == "Car" and iou == "0.3":
         for name, (ap3d, apbev) in PAPER_TAB5_KITTI.items():
@@ -68,8 +56,8 @@ def standalone_table(rows: list[StandaloneRow], cls: str = "Car", iou: str = "0.
 
 
 def summary_numbers(result: KittiEvalResult, cls: str = "Car", iou: str = "0.3") -> dict[str, list[float | None]]:
-    js = result.to_json()[cls]
-    return {"AP_3D": js["3d"]["R40"][iou], "AP_BEV": js["bev"]["R40"][iou]}
+    return {"AP_3D": list(result.ap(cls, "3d", float(iou), "R40")),
+            "AP_BEV": list(result.ap(cls, "bev", float(iou), "R40"))}
 
 
 def _bev_boxes(ax, objs: list[KittiObject], color: str, style: str, label: str, classes: tuple[str, ...]) -> None:
