@@ -105,12 +105,12 @@ class AugmentDraw:
     photometric: bool = False
 
 
-def draw_augmentation(rng: np.random.Generator, image_size: tuple[int, int], *, photometric: bool,
+def draw_augmentation(rng: np.random.Generator, image_wh: tuple[int, int], *, photometric: bool,
                       flip_prob: float, crop_prob: float, scale: float, shift: float) -> AugmentDraw:
-    """Sample an :class:`AugmentDraw` (image_size = (W, H) of the source image); MonoDETR's
+    """Sample an :class:`AugmentDraw` (image_wh = (W, H) pixels of the source image); MonoDETR's
     ``kitti_dataset.py`` distributions: scale ~ N(1, scale) clipped to 1 +- scale, shift ~
     N(0, shift) x size clipped to +-2 shift x size."""
-    W, H = image_size
+    W, H = image_wh
     flip = bool(rng.random() < flip_prob)
     crop_scale, du, dv = 1.0, 0.0, 0.0
     if rng.random() < crop_prob:

@@ -169,7 +169,7 @@ class KittiDetectionDataset(torch.utils.data.Dataset):
         A = affine_matrix(center, W0 * draw.crop_scale, self.resolution)
         net = warp_image(image, A, self.resolution)
         x = (net.astype(np.float32) / 255.0 - MEAN) / STD
-        targets = encode_objects(objects, classes=self.classes, P2_src=P2, A=A, resolution=self.resolution,
+        targets = encode_objects(objects, classes=self.classes, P2_src=P2, A=A, image_wh=self.resolution,
                                  crop_scale=draw.crop_scale, filters=self.filters, heading=self.heading)
         return Sample(frame_id=frame_id, image=torch.from_numpy(x.transpose(2, 0, 1).copy()),
                       P2=torch.as_tensor(A_base @ P2, dtype=torch.float32), targets=targets,

@@ -57,7 +57,7 @@ class MonoDETRModule(L.LightningModule):
         dets = decode_detections(out, batch.P2, (H, W), num_queries=self.model_cfg.num_queries,
                                  heading=self.model.heading_coder, topk=d.topk, threshold=d.threshold)
         for fid, det, n2i, size in zip(batch.frame_ids, dets, batch.net_to_image, batch.image_sizes):
-            self.predictions[fid] = detections_to_objects(det, classes=self.classes, net_to_image=n2i, image_size=size)
+            self.predictions[fid] = detections_to_objects(det, classes=self.classes, net_to_image=n2i, image_wh=size)
 
     def on_validation_epoch_start(self) -> None:
         self.predictions = {}

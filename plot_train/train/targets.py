@@ -13,6 +13,7 @@ import torch
 from monodetr import Detections, EncodedBoxes, HeadingCoder, encode_boxes
 
 from plot_train.data.kitti.objects import KittiObject
+from plot_train.geometry.boxes import ry_to_alpha
 from plot_train.train.config import FilterConfig
 
 
@@ -24,14 +25,14 @@ def kitti_level_ok(obj: KittiObject, f: FilterConfig) -> bool:
 
 
 def encode_objects(objects: list[KittiObject], *, classes: tuple[str, ...], P2_src: np.ndarray, A: np.ndarray,
-                   resolution: tuple[int, int], crop_scale: float, filters: FilterConfig,
+                   image_wh: tuple[int, int], crop_scale: float, filters: FilterConfig,
                    heading: HeadingCoder) -> EncodedBoxes:
     """Filter and encode the objects of one frame (see the module docstring for frames).
 
-    resolution = (W, H) of the network image. Filters: :class:`FilterConfig` (class listed, level,
-    depth range, projected 3D centre inside the network image, l / r / t / b >= 0).
+    image_wh = (W, H) pixels of the network image. Filters: :class:`FilterConfig` (class listed,
+    level, depth range, projected 3D centre inside the network image, l / r / t / b >= 0).
     """
-    W, H = resolution
+    W, H = image_wh
     P2_aug = A @ P2_src
     keep = []
     for o in objects:
@@ -50,10 +51,11 @@ def encode_objects(objects: list[KittiObject], *, classes: tuple[str, ...], P2_s
     corners = corners @ A[:2, :2].T + A[:2, 2]
     boxes_px = corners.reshape(-1, 4)
     labels = np.array([classes.index(o.type) for o in keep])
+    image_hw = (H, W)  # monodetr's image_size is (H, W), the tensor order
     enc = encode_boxes(labels=torch.as_tensor(labels), location=torch.as_tensor(loc, dtype=torch.float64),
                        dims=torch.as_tensor(dims, dtype=torch.float64), ry=torch.as_tensor(ry, dtype=torch.float64),
                        boxes2d_px=torch.as_tensor(boxes_px, dtype=torch.float64),
-                       P2=torch.as_tensor(P2_aug, dtype=torch.float64), image_size=(H, W), heading=heading,
+                       P2=torch.as_tensor(P2_aug, dtype=torch.float64), image_size=image_hw, heading=heading,
                        depth_scale=crop_scale)
     c = enc.boxes[:, :2] * torch.tensor([W, H])
     ok = (c[:, 0] >= 0) & (c[:, 0] < W) & (c[:, 1] >= 0) & (c[:, 1] < H) & (enc.boxes[:, 2:] >= 0).all(1)
@@ -61,15 +63,15 @@ def encode_objects(objects: list[KittiObject], *, classes: tuple[str, ...], P2_s
 
 
 def detections_to_objects(det: Detections, *, classes: tuple[str, ...], net_to_image: np.ndarray,
-                          image_size: tuple[int, int]) -> list[KittiObject]:
+                          image_wh: tuple[int, int]) -> list[KittiObject]:
     """Detections of one image -> KITTI objects of the *original* image.
 
     net_to_image (3, 3) maps network pixels to original pixels (the inverse of the un-augmented
-    resize); image_size = (W, H) of the original image; 2D boxes are clipped to it. The 3D box is
+    resize); image_wh = (W, H) pixels of the original image; 2D boxes are clipped to it. The 3D box is
     already in the rect frame (decoded with the network P2, which describes the same camera).
     alpha is recomputed from the 3D box as ry - atan2(x, z) (the KITTI definition).
     """
-    W, H = image_size
+    W, H = image_wh
     out = []
     d = det.to("cpu")
     for i in range(len(d)):
@@ -79,7 +81,7 @@ def detections_to_objects(det: Detections, *, classes: tuple[str, ...], net_to_i
                          np.clip(p[1, 0], 0, W - 1), np.clip(p[1, 1], 0, H - 1)])
         loc = d.location[i].double().numpy()
         ry = float(d.ry[i])
-        alpha = float((ry - np.arctan2(loc[0], loc[2]) + np.pi) % (2 * np.pi) - np.pi)
+        alpha = float(ry_to_alpha(ry, loc[0], loc[2]))
         dims = np.maximum(d.dims[i].double().numpy(), 0.05)
         out.append(KittiObject(type=classes[int(d.labels[i])], truncated=0.0, occluded=0, alpha=alpha,
                                bbox=bbox, dims=dims, location=loc, ry=ry, score=float(d.scores[i])))

@@ -32,7 +32,7 @@ def _evaluate(model, cfg, ds, batch):
         dets = decode_detections(model(batch.images, batch.P2), batch.P2, (H, W), num_queries=cfg.num_queries,
                                  heading=model.heading_coder, threshold=0.2)
     model.train()
-    pred = {fid: detections_to_objects(d, classes=("Car",), net_to_image=n2i, image_size=size)
+    pred = {fid: detections_to_objects(d, classes=("Car",), net_to_image=n2i, image_wh=size)
             for fid, d, n2i, size in zip(batch.frame_ids, dets, batch.net_to_image, batch.image_sizes)}
     gt = {fid: ds.objects(fid) for fid in ds.ids}
     return kitti_ap(gt, pred, ("Car",), (0.5, 0.3)), pred, gt

@@ -30,7 +30,7 @@ def test_targets_decode_back_to_the_labels(real_kitti):
         det = Detections(labels=t.labels, scores=torch.ones(len(t)), class_scores=torch.ones(len(t)),
                          boxes2d=geo["boxes2d_px"], center_uv=geo["center_uv"], depth=t.depth, dims=t.dims, alpha=alpha,
                          ry=geo["ry"], location=geo["location"])
-        objs = detections_to_objects(det, classes=ds.classes, net_to_image=s.net_to_image, image_size=s.image_size)
+        objs = detections_to_objects(det, classes=ds.classes, net_to_image=s.net_to_image, image_wh=s.image_size)
         gts = [o for o in ds.objects(s.frame_id) if o.type in ds.classes and kitti_level_ok(o, ds.filters)
                and 2 <= o.location[2] <= 65]
         for o in objs:  # every decoded object is one of the labels, to float32 precision
