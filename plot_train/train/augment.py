@@ -1,12 +1,8 @@
-"""Training augmentations of a KITTI frame: photometric distortion, horizontal flip, scale + shift.
+"""Training augmentations of a KITTI frame: photometric distortion, the draw of a horizontal flip,
+scale + shift.
 
-Convention: image pixels (u right, v down) with pixel centres at integer coordinates, so a
-horizontal flip of an image W pixels wide maps u -> W - 1 - u; 3D in the rect camera frame
-(x right, y down, z forward, metres). The flip mirrors the world about the camera's y-z plane
-(x -> -x) and rewrites P2 so that the mirrored world projects onto the mirrored image exactly:
-P2' = F P2 S with F = [[-1, 0, W - 1], [0, 1, 0], [0, 0, 1]] and S = diag(-1, 1, 1, 1), i.e.
-fu, fv unchanged, cu -> W - 1 - cu, tx -> (W - 1) tz - tx. Yaw and alpha become pi - angle.
-(MonoDETR flips boxes and angles the same way and refits P2 in ``Calibration.flip``.)
+Convention: image pixels (u right, v down) with pixel centres at integer coordinates. The flip
+of labels and P2 is :mod:`plot_train.data.kitti.flip` (``flip_object``, ``flip_P2``).
 
 The scale / shift is MonoDETR's ``get_affine_transform`` with rotation 0: a *uniform* scale
 s = W_out / crop_w about the crop centre, which lands at the output centre.
@@ -14,18 +10,10 @@ s = W_out / crop_w about the crop centre, which lands at the output centre.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
-from plot_train.data.kitti.objects import KittiObject
-
-
-def wrap(a: float) -> float:
-    """Radians to [-pi, pi)."""
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 def photometric_distort(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -51,28 +39,6 @@ def photometric_distort(image: np.ndarray, rng: np.random.Generator) -> np.ndarr
     if not contrast_first:
         img = contrast(img)
     return np.clip(img, 0, 255).astype(np.uint8)
-
-
-def flip_P2(P2: np.ndarray, width: int) -> np.ndarray:
-    """P2 of the horizontally flipped image for the x-mirrored world (module docstring)."""
-    F = np.array([[-1.0, 0.0, width - 1.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-    S = np.diag([-1.0, 1.0, 1.0, 1.0])
-    return F @ np.asarray(P2, dtype=np.float64) @ S
-
-
-def flip_object(obj: KittiObject, width: int) -> KittiObject:
-    """The object in the flipped image / x-mirrored world: bbox u -> W - 1 - u, x -> -x,
-    ry -> pi - ry, alpha -> pi - alpha (both wrapped to [-pi, pi)). DontCare-style rows (no 3D
-    box) keep their 3D fields."""
-    out = copy.deepcopy(obj)
-    x1, y1, x2, y2 = obj.bbox
-    out.bbox = np.array([width - 1 - x2, y1, width - 1 - x1, y2])
-    if obj.dims[0] > 0:
-        out.location = obj.location * np.array([-1.0, 1.0, 1.0])
-        out.ry = wrap(np.pi - obj.ry)
-    if obj.alpha > -10 + 1e-6:
-        out.alpha = wrap(np.pi - obj.alpha)
-    return out
 
 
 def affine_matrix(center: np.ndarray, crop_width: float, out_size: tuple[int, int]) -> np.ndarray:

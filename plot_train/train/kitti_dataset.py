@@ -21,6 +21,7 @@ import torch
 from monodetr import EncodedBoxes, HeadingCoder
 
 from plot_train.data.kitti.calib import read_calib_file
+from plot_train.data.kitti.flip import flip_object, flip_P2
 from plot_train.data.kitti.labels import read_label_file
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.data.kitti.splits import read_split
@@ -28,8 +29,6 @@ from plot_train.train.augment import (
     AugmentDraw,
     affine_matrix,
     draw_augmentation,
-    flip_object,
-    flip_P2,
     photometric_distort,
     warp_image,
 )

@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from plot_train.data.kitti.calib import read_calib_file
+from plot_train.data.kitti.flip import flip_object, flip_P2
 from plot_train.data.kitti.labels import read_label_file
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.train.augment import affine_matrix, flip_object, flip_P2
+from plot_train.train.augment import affine_matrix
 from plot_train.train.config import AugmentConfig
 from plot_train.train.kitti_dataset import KittiDetectionDataset, collate
 

@@ -1,4 +1,4 @@
-"""Tracking labels, pose files, sidecars and label flipping."""
+"""Tracking labels, pose files and sidecars."""
 
 import json
 
@@ -7,15 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from plot_train.data.kitti.flip import flip_object
 from plot_train.data.kitti.labels import KittiFormatError
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.data.kitti.poses import read_poses, write_poses
 from plot_train.data.kitti.sidecar import read_sidecar, sidecar_path, write_sidecar
 from plot_train.data.kitti.tracking import read_tracking_labels, write_tracking_labels
-from plot_train.geometry.boxes import ry_to_alpha
-from plot_train.geometry.camera import project_points
-from plot_train.geometry.rotations import random_rotation, wrap_angle
+from plot_train.geometry.rotations import random_rotation
 
 
 def test_real_tracking_labels_roundtrip_exactly(tracking_label_path, tmp_path):
@@ -99,23 +96,3 @@ def test_sidecar_roundtrip(tmp_path):
     sidecar_path(label).write_text(json.dumps([1, 2]))
     with pytest.raises(KittiFormatError, match="expected a JSON object"):
         read_sidecar(label)
-
-
-def test_flip_object_projects_to_flipped_pixels(object_calib_path):
-    from plot_train.data.kitti.calib import read_calib_file
-
-    calib = read_calib_file(object_calib_path)
-    W = 1242
-    o = KittiObject("Car", 0.0, 0, 0.0, [500, 170, 620, 230], [1.5, 1.6, 3.9], [3.0, 1.7, 20.0], 0.0)
-    o.alpha = float(ry_to_alpha(0.4, 3.0, 20.0))
-    o.ry = 0.4
-    f = flip_object(o, calib.K, W, calib.p2_offset)
-    u = project_points(o.location[None] + calib.p2_offset, calib.K)[0][0]
-    u_f = project_points(f.location[None] + calib.p2_offset, calib.K)[0][0]
-    assert np.allclose(u_f, [W - 1 - u[0], u[1]])
-    assert np.allclose(f.bbox, [W - 1 - 620, 170, W - 1 - 500, 230])
-    assert np.isclose(f.alpha, wrap_angle(np.pi - o.alpha))
-    assert abs(wrap_angle(ry_to_alpha(f.ry, f.location[0], f.location[2]) - f.alpha)) < 1e-9
-    dc = KittiObject("DontCare", -1, -1, -10, [10, 20, 30, 40])
-    fdc = flip_object(dc, calib.K, W)
-    assert np.allclose(fdc.bbox, [W - 31, 20, W - 11, 40]) and fdc.ry == -10 and fdc.location[2] == -1000
