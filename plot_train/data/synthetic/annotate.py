@@ -23,8 +23,9 @@ import numpy as np
 
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.data.synthetic.render import Renderer, RenderResult
-from plot_train.data.synthetic.world import World, wrap_angle
+from plot_train.data.synthetic.world import World
 from plot_train.geometry.boxes import box2d_from_corners, box_corners
+from plot_train.geometry.rotations import wrap_angle
 
 WRITTEN_NONE, WRITTEN_LABEL, WRITTEN_DONTCARE = 0, 1, 2
 

@@ -26,9 +26,9 @@ from plot_train.data.synthetic.world import (
     Road,
     World,
     _car_colour,
-    wrap_angle,
     yaw_matrix,
 )
+from plot_train.geometry.rotations import wrap_angle
 
 
 def _level_poses(cam_to_cam0: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]:

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plot_train.data.synthetic.config import SIZE_STATS, WorldConfig
+from plot_train.geometry.rotations import wrap_angle
 
 LANE_WIDTH = 3.5
 KERB_HEIGHT = 0.15
@@ -29,11 +30,6 @@ def yaw_matrix(ry: float | np.ndarray) -> np.ndarray:
     c, s = np.cos(ry), np.sin(ry)
     z, o = np.zeros_like(ry), np.ones_like(ry)
     return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
 @dataclass
