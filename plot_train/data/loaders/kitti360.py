@@ -128,8 +128,3 @@ def load_kitti360_sequence(root: str | os.PathLike, sequence: str | int, *, came
             first_inv = np.linalg.inv(c2w[ids[0]])
             poses = np.stack([first_inv @ c2w[i] for i in ids])
     return FrameSequence(name=name, records=records, poses=poses, velo_to_cam=velo_to_cam, meta=meta)
-
-
-def load_kitti360_split(root: str | os.PathLike, split: str = "train", *, camera: int = 0) -> list[FrameSequence]:
-    """The sequences of the VSRD / MonoSOWA split that exist under ``root`` (a missing one is an error)."""
-    return [load_kitti360_sequence(root, s, camera=camera) for s in kitti360_split(split)]
