@@ -316,41 +316,11 @@ def _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw) -> list[Agent]:
                 continue
             cls = "Car"
             dims = _sample_dims(rng, cls)
-            s = rng.uniform(s_lo, s_hi)
-            edge = abs(road.edge(side))
-            if style == "aligned":
-                o = side * (edge - 1.15)
-                rel = 0.0 if rng.random() < 0.85 else np.pi
-            else:
-                rel = side * np.deg2rad(rng.uniform(35, 60)) + (np.pi if rng.random() < 0.5 else 0.0)
-                o = side * (edge - 2.3)
-            ss = np.full(T, s)
-            oo = np.full(T, o)
-            x, z, h = road_to_world(road, ss, oo)
-            ry = wrap_angle(h + rel + (np.pi if side < 0 and style == "aligned" and rng.random() < 0.3 else 0.0))
+            x, z, ry = _parked_car_path(rng, road, style, side, s_lo, s_hi, T)
         elif kind == "moving":
             cls = "Car"
             dims = _sample_dims(rng, cls)
-            lane = int(rng.integers(hl))
-            direction = side
-            v = rng.uniform(3.0, 15.0)
-            o_lane = side * LANE_WIDTH * (lane + 0.5)
-            if direction > 0 and lane == 0 and rng.random() < 0.5:
-                # a car ahead in the ego lane that follows at a slowly varying gap
-                gap = rng.uniform(12.0, 40.0) + 3.0 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
-                ss = s_ego + gap
-            else:
-                s0 = rng.uniform(s_lo, s_hi) if direction > 0 else rng.uniform(s_lo + 40, s_hi + 80)
-                ss = s0 + direction * v * t
-            oo = np.full(T, o_lane)
-            if hl > 1 and rng.random() < 0.35 and T > 20:
-                # lane change ("turning"): the car swerves smoothly into the neighbouring lane
-                t0 = int(rng.integers(0, T - 10))
-                other = side * LANE_WIDTH * ((1 - lane) + 0.5)
-                oo = o_lane + _smoothstep((np.arange(T) - t0) / (2.5 * cfg.fps)) * (other - o_lane)
-            x, z, h = road_to_world(road, ss, oo)
-            lat = np.arctan2(_grad(oo), np.maximum(np.abs(_grad(ss)), 1e-3))
-            ry = wrap_angle(h + lat if direction > 0 else h + np.pi - lat)
+            x, z, ry = _moving_car_path(rng, cfg, road, side, s_ego, (s_lo, s_hi), t)
         elif kind in ("walking", "standing"):
             cls = "Pedestrian"
             dims = _sample_dims(rng, cls)
@@ -389,3 +359,49 @@ def _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw) -> list[Agent]:
             colour=colour, style=int(rng.integers(3)),
         ))
     return agents
+
+
+def _parked_car_path(rng, road: Road, style: str, side: int, s_lo: float, s_hi: float, T: int):
+    """(x, z, ry) of a car parked at the ``side`` kerb in ``style`` ('aligned' or angled), world
+    frame (module docstring), somewhere in road arc length [s_lo, s_hi) m."""
+    s = rng.uniform(s_lo, s_hi)
+    edge = abs(road.edge(side))
+    if style == "aligned":
+        o = side * (edge - 1.15)
+        rel = 0.0 if rng.random() < 0.85 else np.pi
+    else:
+        rel = side * np.deg2rad(rng.uniform(35, 60)) + (np.pi if rng.random() < 0.5 else 0.0)
+        o = side * (edge - 2.3)
+    x, z, h = road_to_world(road, np.full(T, s), np.full(T, o))
+    ry = wrap_angle(h + rel + (np.pi if side < 0 and style == "aligned" and rng.random() < 0.3 else 0.0))
+    return x, z, ry
+
+
+def _moving_car_path(rng, cfg: WorldConfig, road: Road, side: int, s_ego: np.ndarray,
+                     s_range: tuple[float, float], t: np.ndarray):
+    """(x, z, ry) of a car driving in a lane of ``side`` (traffic keeps right), world frame: a
+    follower of the ego car, or free traffic at 3-15 m/s, sometimes changing lane. ``t`` (T,) s."""
+    s_lo, s_hi = s_range
+    T = len(t)
+    hl = road.half_lanes
+    lane = int(rng.integers(hl))
+    direction = side
+    v = rng.uniform(3.0, 15.0)
+    o_lane = side * LANE_WIDTH * (lane + 0.5)
+    if direction > 0 and lane == 0 and rng.random() < 0.5:
+        # a car ahead in the ego lane that follows at a slowly varying gap
+        gap = rng.uniform(12.0, 40.0) + 3.0 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
+        ss = s_ego + gap
+    else:
+        s0 = rng.uniform(s_lo, s_hi) if direction > 0 else rng.uniform(s_lo + 40, s_hi + 80)
+        ss = s0 + direction * v * t
+    oo = np.full(T, o_lane)
+    if hl > 1 and rng.random() < 0.35 and T > 20:
+        # lane change ("turning"): the car swerves smoothly into the neighbouring lane
+        t0 = int(rng.integers(0, T - 10))
+        other = side * LANE_WIDTH * ((1 - lane) + 0.5)
+        oo = o_lane + _smoothstep((np.arange(T) - t0) / (2.5 * cfg.fps)) * (other - o_lane)
+    x, z, h = road_to_world(road, ss, oo)
+    lat = np.arctan2(_grad(oo), np.maximum(np.abs(_grad(ss)), 1e-3))
+    ry = wrap_angle(h + lat if direction > 0 else h + np.pi - lat)
+    return x, z, ry
