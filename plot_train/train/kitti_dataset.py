@@ -21,6 +21,7 @@ import torch
 from monodetr import EncodedBoxes, HeadingCoder
 
 from plot_train.data.kitti.calib import read_calib_file
+from plot_train.data.kitti.flip import flip_object, flip_P2
 from plot_train.data.kitti.labels import read_label_file
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.data.kitti.splits import read_split
@@ -28,8 +29,6 @@ from plot_train.train.augment import (
     AugmentDraw,
     affine_matrix,
     draw_augmentation,
-    flip_object,
-    flip_P2,
     photometric_distort,
     warp_image,
 )
@@ -169,7 +168,7 @@ class KittiDetectionDataset(torch.utils.data.Dataset):
         A = affine_matrix(center, W0 * draw.crop_scale, self.resolution)
         net = warp_image(image, A, self.resolution)
         x = (net.astype(np.float32) / 255.0 - MEAN) / STD
-        targets = encode_objects(objects, classes=self.classes, P2_src=P2, A=A, resolution=self.resolution,
+        targets = encode_objects(objects, classes=self.classes, P2_src=P2, A=A, image_wh=self.resolution,
                                  crop_scale=draw.crop_scale, filters=self.filters, heading=self.heading)
         return Sample(frame_id=frame_id, image=torch.from_numpy(x.transpose(2, 0, 1).copy()),
                       P2=torch.as_tensor(A_base @ P2, dtype=torch.float32), targets=targets,
