@@ -29,7 +29,7 @@ def test_demo_config_has_both_worlds_and_a_valid_pseudo_section():
 
 @pytest.mark.parametrize("name", ["kitti_plot.yaml", "kitti360_plot.yaml"])
 def test_label_configs_load(name):
-    from plot_train.perception.registry import perception_settings
+    from plot_train.perception.arguments import perception_settings
     from plot_train.plot.config import PlotConfig
 
     raw = yaml.safe_load((CONFIGS / name).read_text())

@@ -51,6 +51,7 @@ import numpy as np
 from plot_train.data.frames import Frame
 from plot_train.data.loaders._io import FileFormatError, require_file
 from plot_train.perception.protocols import DepthEstimator, Instances
+from plot_train.perception.registry import SEGMENTERS, BuildContext, construct
 
 PROMPT_ALIASES = {"person": "pedestrian", "people": "pedestrian", "bicycle": "cyclist", "vehicle": "car"}
 
@@ -292,15 +293,19 @@ def _wanted(cls: str, prompts: Sequence[str] | None) -> bool:
     return c in names or PROMPT_ALIASES.get(c, c) in names
 
 
+@SEGMENTERS.register
 class BoxSegmenter:
     """Segmenter that turns given 2D boxes into instance masks refined by the frame's depth.
 
     ``boxes``: a BoxSource (KittiBoxFolder, MotDetections); ``depth``: a DepthEstimator whose depth
     of each frame is cached by ``frame.key`` (``cache_size`` frames); ``depth=None`` uses the eroded
-    boxes only. ``name = "boxes"``.
+    boxes only. Registry key ``boxes``.
     """
 
     name = "boxes"
+    help = "given 2D boxes (KITTI label_2 folder or MOT det.txt) turned into masks with the frame's depth"
+    weights = ()
+    needs = ("boxes",)
 
     def __init__(self, *, boxes: BoxSource, depth: DepthEstimator | None, config: BoxMaskConfig | None = None,
                  min_score: float = 0.0, cache_size: int = 64):
@@ -310,6 +315,32 @@ class BoxSegmenter:
         self.min_score = float(min_score)
         self.cache_size = int(cache_size)
         self._depth_cache: OrderedDict[tuple, np.ndarray] = OrderedDict()
+
+    @classmethod
+    def build(cls, options: dict, context: BuildContext) -> BoxSegmenter:
+        """Options: ``boxes=PATH`` (a folder of KITTI label_2-style files, or a MOT det.txt with
+        ``cls``, ``frame_offset``), ``min_score``, ``cache_size`` and the BoxMaskConfig fields
+        (bin_rel, sep_frac, bridge_bins, min_mode_frac, min_samples, min_mask_frac, erode_frac).
+        The masks are refined with ``context.depth``."""
+        opts = dict(options)
+        path = opts.pop("boxes", None) or opts.pop("path", None)
+        if path is None:
+            raise ValueError("segmenter 'boxes' needs the option boxes=PATH (a folder of KITTI label_2-style "
+                             "files, one per frame, or a MOT det.txt)")
+        path = Path(path).expanduser()
+        mot = {k: opts.pop(k) for k in ("cls", "frame_offset") if k in opts}
+        if path.is_file():
+            source: BoxSource = MotDetections(path, **mot)
+        elif path.is_dir():
+            if mot:
+                raise ValueError(f"segmenter 'boxes': options {sorted(mot)} apply to a MOT det.txt, not a folder")
+            source = KittiBoxFolder(path)
+        else:
+            raise FileNotFoundError(f"segmenter 'boxes': boxes path not found: {path}")
+        fields = set(BoxMaskConfig.__dataclass_fields__)
+        mask_opts = {k: opts.pop(k) for k in list(opts) if k in fields}
+        config = BoxMaskConfig(**mask_opts) if mask_opts else None
+        return construct(cls, {"boxes": source, "depth": context.depth, "config": config, **opts}, cls.name)
 
     def identity(self) -> dict:
         from dataclasses import asdict

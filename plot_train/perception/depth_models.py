@@ -10,7 +10,7 @@ Convention: K is the (3, 3) pinhole matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]
 frame, pixel (u=column, v=row). MoGe's intrinsics are normalised by the image size
 (fx/W, fy/H, cx/W, cy/H); they are scaled back to pixels here.
 
-Weights (see :mod:`plot_train.perception.registry`): ``DIR/depth/`` (Hugging Face folder, any
+Weights (each class's ``weights``; ``plot-train label --list-backends``): ``DIR/depth/`` (Hugging Face folder, any
 ``AutoModelForDepthEstimation`` that predicts *metric* depth), ``DIR/unidepth/`` (UniDepthV2
 ``from_pretrained`` folder), ``DIR/moge/model.pt`` (MoGe-2 checkpoint). Nothing is downloaded.
 """
@@ -26,12 +26,14 @@ import numpy as np
 
 from plot_train.data.frames import Frame
 from plot_train.perception.protocols import DepthPrediction
-from plot_train.perception.registry import (
+from plot_train.perception.registry import DEPTHS
+from plot_train.perception.weights import (
     BackendUnavailable,
+    FromWeights,
+    WeightSpec,
     fingerprint,
     require_package,
     resolve_device,
-    weight_path,
 )
 
 UNIDEPTH_INSTALL = ("pip install git+https://github.com/lpiccinelli-eth/UniDepth (UniDepth is not on PyPI; "
@@ -74,7 +76,8 @@ def _check_frame(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(image), K
 
 
-class HFDepth:
+@DEPTHS.register
+class HFDepth(FromWeights):
     """DepthEstimator: a metric depth model that transformers carries (``AutoModelForDepthEstimation``).
 
     E.g. Depth Anything V2 Metric (Outdoor) or ZoeDepth (KITTI). The model's own image processor
@@ -83,6 +86,13 @@ class HFDepth:
     """
 
     name = "hf-depth"
+    help = "a metric depth model that transformers carries (Depth Anything V2 Metric, ZoeDepth)"
+    weights = (WeightSpec("depth", "Hugging Face folder of a *metric* depth model (AutoModelForDepthEstimation), "
+                                   "e.g. depth-anything/Depth-Anything-V2-Metric-Outdoor-Large-hf",
+                          must_contain="config.json"),)
+    needs = ()
+    monocular = True
+    estimates_intrinsics = False
 
     def __init__(self, *, path: str | Path, device: str = "auto", max_depth: float | None = None,
                  assume_metric: bool = False):
@@ -112,8 +122,7 @@ class HFDepth:
     @classmethod
     def from_weights(cls, weights: str | Path | None, *, path: str | Path | None = None, **kwargs: Any) -> HFDepth:
         require_package("transformers", cls.name, HF_INSTALL)
-        return cls(path=weight_path("hf-depth", weights=weights, path=path, backend=cls.name,
-                                    must_contain="config.json"), **kwargs)
+        return cls(path=cls.weights[0].locate(weights, path, backend=cls.name), **kwargs)
 
     def identity(self) -> dict:
         return {"name": self.name, "model": fingerprint(self.path), "model_type": self.model_type,
@@ -145,7 +154,8 @@ class HFDepth:
         return DepthPrediction(depth=clean_depth(depth.detach().float().cpu().numpy(), H, W, self.max_depth))
 
 
-class UniDepth:
+@DEPTHS.register
+class UniDepth(FromWeights):
     """DepthEstimator: UniDepthV2 (``unidepth.models.UniDepthV2``), metric depth and estimated K.
 
     Call path per the UniDepth README: ``UniDepthV2.from_pretrained(folder)``, then
@@ -155,6 +165,13 @@ class UniDepth:
     """
 
     name = "unidepth"
+    help = "UniDepthV2: metric depth and estimated intrinsics"
+    weights = (WeightSpec("unidepth", "UniDepthV2 folder as written by its from_pretrained (config.json + "
+                                      "model.safetensors), e.g. lpiccinelli/unidepth-v2-vitl14",
+                          must_contain="config.json"),)
+    needs = ()
+    monocular = True
+    estimates_intrinsics = True
 
     def __init__(self, *, path: str | Path, device: str = "auto", resolution_level: int | None = None,
                  max_depth: float | None = None):
@@ -174,8 +191,7 @@ class UniDepth:
     @classmethod
     def from_weights(cls, weights: str | Path | None, *, path: str | Path | None = None, **kwargs: Any) -> UniDepth:
         require_package("unidepth.models", cls.name, UNIDEPTH_INSTALL)
-        return cls(path=weight_path("unidepth", weights=weights, path=path, backend=cls.name,
-                                    must_contain="config.json"), **kwargs)
+        return cls(path=cls.weights[0].locate(weights, path, backend=cls.name), **kwargs)
 
     def identity(self) -> dict:
         return {"name": self.name, "model": fingerprint(self.path), "resolution_level": self.resolution_level,
@@ -200,7 +216,8 @@ class UniDepth:
         return DepthPrediction(depth=clean_depth(depth, H, W, self.max_depth), K=K_est)
 
 
-class MoGeDepth:
+@DEPTHS.register
+class MoGeDepth(FromWeights):
     """DepthEstimator: MoGe-2 (``moge.model.v2.MoGeModel``), metric depth and estimated K.
 
     Call path per the MoGe README: ``MoGeModel.from_pretrained(path to model.pt)``, then
@@ -211,6 +228,11 @@ class MoGeDepth:
     """
 
     name = "moge"
+    help = "MoGe-2: metric depth and estimated intrinsics"
+    weights = (WeightSpec("moge/model.pt", "MoGe-2 checkpoint, e.g. Ruicheng/moge-2-vitl-normal/model.pt"),)
+    needs = ()
+    monocular = True
+    estimates_intrinsics = True
 
     def __init__(self, *, path: str | Path, device: str = "auto", resolution_level: int = 9,
                  use_fp16: bool = False, max_depth: float | None = None):
@@ -230,7 +252,7 @@ class MoGeDepth:
     @classmethod
     def from_weights(cls, weights: str | Path | None, *, path: str | Path | None = None, **kwargs: Any) -> MoGeDepth:
         require_package("moge.model.v2", cls.name, MOGE_INSTALL)
-        return cls(path=weight_path("moge", weights=weights, path=path, backend=cls.name), **kwargs)
+        return cls(path=cls.weights[0].locate(weights, path, backend=cls.name), **kwargs)
 
     def identity(self) -> dict:
         return {"name": self.name, "model": fingerprint(self.path), "resolution_level": self.resolution_level,

@@ -1,4 +1,4 @@
-"""``flow-dis``: a point tracker that needs no weights, OpenCV DIS optical flow chained through a window.
+"""``flow``: a point tracker that needs no weights, OpenCV DIS optical flow chained through a window.
 
 How it tracks (the defaults are stated in ``FlowTrackerConfig``):
     * Dense DIS flow (Kroeger et al., ECCV 2016; ``cv2.DISOpticalFlow_create``) between every
@@ -33,6 +33,7 @@ import numpy as np
 
 from plot_train.data.frames import Frame
 from plot_train.perception.protocols import Tracks
+from plot_train.perception.registry import TRACKERS, BuildContext, construct
 
 PRESETS = ("ultrafast", "fast", "medium")
 
@@ -103,14 +104,20 @@ def _window_signature(frames: Sequence[Frame]) -> str:
     return h.hexdigest()
 
 
+@TRACKERS.register
 class FlowTracker:
     """PointTracker from chained DIS optical flow with a forward-backward visibility test.
 
-    ``name = "flow-dis"``; ``identity()`` holds every setting that changes the tracks.
+    Registry key ``flow``; ``identity()`` holds every setting that changes the tracks, under the
+    name ``flow-dis`` (label-cache keys and sidecars made before the registry hold that name).
     ``last_flow_seconds`` is the time the last window's flow computation took (0 when cached).
     """
 
-    name = "flow-dis"
+    name = "flow"
+    identity_name = "flow-dis"
+    help = "OpenCV DIS optical flow chained through the window, forward-backward checked; no weights"
+    weights = ()
+    needs = ()
 
     def __init__(self, config: FlowTrackerConfig | None = None, **overrides):
         cfg = config or FlowTrackerConfig()
@@ -121,8 +128,13 @@ class FlowTracker:
         self._cache_flows: tuple[list[np.ndarray], list[np.ndarray]] | None = None
         self.last_flow_seconds = 0.0
 
+    @classmethod
+    def build(cls, options: dict, context: BuildContext) -> FlowTracker:
+        """Options: ``preset`` and the other FlowTrackerConfig fields."""
+        return construct(cls, options, cls.name)
+
     def identity(self) -> dict:
-        return {"name": self.name, **asdict(self.config)}
+        return {"name": self.identity_name, **asdict(self.config)}
 
     # -- flow fields ------------------------------------------------------------------------
     def _dis(self):

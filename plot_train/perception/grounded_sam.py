@@ -16,7 +16,7 @@ mask decoder in batches. Masks are clipped to their box (SAM can leak onto a nei
 and PLOT lifts every mask pixel to 3D); a box whose mask comes out empty is dropped.
 
 Weights: ``DIR/grounding-dino/`` and ``DIR/sam/``, folders as written by ``save_pretrained``
-(see :mod:`plot_train.perception.registry`). Nothing is downloaded.
+(``GroundedSam.weights``; ``plot-train label --list-backends``). Nothing is downloaded.
 """
 
 from __future__ import annotations
@@ -31,12 +31,14 @@ import numpy as np
 
 from plot_train.data.frames import Frame
 from plot_train.perception.protocols import Instances
-from plot_train.perception.registry import (
+from plot_train.perception.registry import SEGMENTERS
+from plot_train.perception.weights import (
     BackendUnavailable,
+    FromWeights,
+    WeightSpec,
     fingerprint,
     require_package,
     resolve_device,
-    weight_path,
 )
 
 DEFAULT_PROMPT = "car. pedestrian."
@@ -109,7 +111,8 @@ def phrase_token_spans(input_ids: Sequence[int], dot_id: int, special_ids: set[i
     return spans
 
 
-class GroundedSam:
+@SEGMENTERS.register
+class GroundedSam(FromWeights):
     """Segmenter: GroundingDINO + SAM from local Hugging Face folders (see module docstring).
 
     ``box_threshold`` / ``text_threshold``: the paper's 0.3 / 0.25. ``class_map``: phrase word ->
@@ -120,6 +123,14 @@ class GroundedSam:
     """
 
     name = "grounded-sam"
+    help = "GroundingDINO boxes from text prompts, masks by SAM (Hugging Face transformers)"
+    DETECTOR_WEIGHTS = WeightSpec("grounding-dino", "Hugging Face folder of GroundingDINO (config.json, "
+                                  "model.safetensors, processor + tokenizer files), e.g. IDEA-Research/grounding-dino-base",
+                                  option="detector_path", must_contain="config.json")
+    SAM_WEIGHTS = WeightSpec("sam", "Hugging Face folder of SAM (SamModel + SamProcessor), e.g. facebook/sam-vit-huge",
+                             option="sam_path", must_contain="config.json")
+    weights = (DETECTOR_WEIGHTS, SAM_WEIGHTS)
+    needs = ()
 
     def __init__(self, *, detector_path: str | Path, sam_path: str | Path, prompt: str = DEFAULT_PROMPT,
                  box_threshold: float = 0.3, text_threshold: float = 0.25,
@@ -154,9 +165,8 @@ class GroundedSam:
                      sam_path: str | Path | None = None, **kwargs: Any) -> GroundedSam:
         """Build from ``weights/grounding-dino`` and ``weights/sam`` (or explicit paths)."""
         require_package("transformers", cls.name, INSTALL)
-        det = weight_path("grounding-dino", weights=weights, path=detector_path, backend=cls.name,
-                          must_contain="config.json")
-        sam = weight_path("sam", weights=weights, path=sam_path, backend=cls.name, must_contain="config.json")
+        det = cls.DETECTOR_WEIGHTS.locate(weights, detector_path, backend=cls.name)
+        sam = cls.SAM_WEIGHTS.locate(weights, sam_path, backend=cls.name)
         return cls(detector_path=det, sam_path=sam, **kwargs)
 
     def _load(self) -> None:

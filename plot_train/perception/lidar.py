@@ -21,18 +21,25 @@ import numpy as np
 from plot_train.data.frames import Frame
 from plot_train.data.loaders.velodyne import read_velodyne_bin, scan_to_depth
 from plot_train.perception.protocols import DepthPrediction
+from plot_train.perception.registry import DEPTHS, BuildContext
 
 ScanLookup = Mapping[tuple[str, int], "str | os.PathLike"] | Callable[[tuple[str, int]], "str | os.PathLike | None"]
 
 
+@DEPTHS.register
 class LidarDepth:
-    """DepthEstimator from Velodyne scans (see module docstring). ``name = "lidar"``.
+    """DepthEstimator from Velodyne scans (see module docstring). Registry key ``lidar``.
 
     A frame with no scan gets an all-zero depth map only when ``missing="empty"``; by default
     (``missing="error"``) it raises KeyError naming the frame, so a wrong mapping is not silent.
     """
 
     name = "lidar"
+    help = "Velodyne scans projected into the camera: sparse metric depth (KITTI, KITTI-360)"
+    weights = ()
+    needs = ("sequences",)
+    monocular = False
+    estimates_intrinsics = False
 
     def __init__(self, *, scans: ScanLookup, velo_to_cam: np.ndarray | Mapping[str, np.ndarray],
                  min_depth: float = 0.5, missing: str = "error"):
@@ -54,6 +61,14 @@ class LidarDepth:
             scans.update(seq.lidar_scans())
             v2c[seq.name] = seq.velo_to_cam
         return cls(scans=scans, velo_to_cam=v2c, **kwargs)
+
+    @classmethod
+    def build(cls, options: dict, context: BuildContext) -> LidarDepth:
+        """From ``context.sequences``; options ``min_depth`` (metres), ``missing``."""
+        try:
+            return cls.from_sequences(context.sequences, **options)
+        except TypeError as exc:
+            raise ValueError(f"perception backend 'lidar': bad options {sorted(options)}: {exc}") from exc
 
     def identity(self) -> dict:
         return {"name": self.name, "min_depth": self.min_depth}

@@ -35,12 +35,14 @@ import numpy as np
 
 from plot_train.data.frames import Frame
 from plot_train.perception.protocols import Tracks
-from plot_train.perception.registry import (
+from plot_train.perception.registry import TRACKERS
+from plot_train.perception.weights import (
     BackendUnavailable,
+    FromWeights,
+    WeightSpec,
     fingerprint,
     require_package,
     resolve_device,
-    weight_path,
 )
 
 COTRACKER_INSTALL = "pip install git+https://github.com/facebookresearch/co-tracker"
@@ -148,7 +150,8 @@ def check_queries(frames: Sequence[Frame], queries: np.ndarray, backend: str) ->
     return video, q
 
 
-class CoTracker3:
+@TRACKERS.register
+class CoTracker3(FromWeights):
     """PointTracker: CoTracker3 offline (``cotracker.predictor.CoTrackerPredictor``), local checkpoint.
 
     ``max_frames`` / ``max_points`` chunk the work (None: the whole window / all points at once);
@@ -156,6 +159,10 @@ class CoTracker3:
     """
 
     name = "cotracker"
+    help = "CoTracker3 offline point tracker"
+    weights = (WeightSpec("cotracker3.pth", "CoTracker3 offline checkpoint (facebook/cotracker3 scaled_offline.pth, "
+                                            "renamed)"),)
+    needs = ()
 
     def __init__(self, *, checkpoint: str | Path, device: str = "auto", offline: bool = True,
                  window_len: int = 60, max_frames: int | None = None, max_points: int | None = 2048,
@@ -184,7 +191,7 @@ class CoTracker3:
     @classmethod
     def from_weights(cls, weights: str | Path | None, *, path: str | Path | None = None, **kwargs: Any) -> CoTracker3:
         require_package("cotracker.predictor", cls.name, COTRACKER_INSTALL)
-        return cls(checkpoint=weight_path("cotracker", weights=weights, path=path, backend=cls.name), **kwargs)
+        return cls(checkpoint=cls.weights[0].locate(weights, path, backend=cls.name), **kwargs)
 
     def identity(self) -> dict:
         return {"name": self.name, "checkpoint": fingerprint(self.checkpoint), "window_len": self.window_len,
@@ -213,7 +220,8 @@ class CoTracker3:
         return Tracks(tracks=tracks, visibility=vis, queries=q.astype(np.float32))
 
 
-class AllTracker:
+@TRACKERS.register
+class AllTracker(FromWeights):
     """PointTracker: AllTracker (dense long-range flow, ``nets.alltracker.Net``), local checkpoint.
 
     ``repo``: a clone of github.com/aharley/alltracker (added to ``sys.path``); ``image_size``: the
@@ -222,6 +230,9 @@ class AllTracker:
     """
 
     name = "alltracker"
+    help = "AllTracker dense long-range point tracker (needs a clone of its repository: option repo=)"
+    weights = (WeightSpec("alltracker.pth", "AllTracker checkpoint (aharley/alltracker alltracker.pth)"),)
+    needs = ()
 
     def __init__(self, *, checkpoint: str | Path, repo: str | Path | None = None, device: str = "auto",
                  window_len: int = 16, iters: int = 4, image_size: int = 1024, visibility_threshold: float = 0.6,
@@ -262,7 +273,7 @@ class AllTracker:
 
     @classmethod
     def from_weights(cls, weights: str | Path | None, *, path: str | Path | None = None, **kwargs: Any) -> AllTracker:
-        return cls(checkpoint=weight_path("alltracker", weights=weights, path=path, backend=cls.name), **kwargs)
+        return cls(checkpoint=cls.weights[0].locate(weights, path, backend=cls.name), **kwargs)
 
     def identity(self) -> dict:
         return {"name": self.name, "checkpoint": fingerprint(self.checkpoint), "tiny": self.tiny, "iters": self.iters,

@@ -23,6 +23,7 @@ import numpy as np
 
 from plot_train.data.frames import Frame
 from plot_train.perception.protocols import DepthPrediction, Instances, Tracks
+from plot_train.perception.registry import DEPTHS, SEGMENTERS, TRACKERS, BuildContext, construct
 from plot_train.perception.sim_presets import SimPreset, get_preset
 
 # streams of independent random numbers (one per use)
@@ -81,9 +82,14 @@ def _resize(a: np.ndarray, hw: tuple[int, int], nearest: bool = True) -> np.ndar
 
 
 class _SimBase:
-    """World folder, preset and seed shared by the three simulated backends."""
+    """World folder, preset and seed shared by the three simulated backends (registry key ``sim``
+    in each role; options ``preset`` and ``seed``)."""
 
     name = "sim"
+    # identity() (label-cache keys, sidecar provenance) keeps the names from before the registry
+    identity_name = "sim"
+    weights = ()
+    needs = ("world",)
 
     def __init__(self, world: str | Path, preset: str | SimPreset = "default", seed: int = 0):
         from plot_train.data.synthetic.loader import list_sequences
@@ -105,15 +111,23 @@ class _SimBase:
     def _params(self) -> dict:
         raise NotImplementedError
 
+    @classmethod
+    def build(cls, options: dict, context: BuildContext) -> _SimBase:
+        return construct(cls, {"world": context.world, **options}, cls.name)
+
     def identity(self) -> dict:
         """Name, preset and its parameters, seed: what determines this backend's outputs."""
-        return {"name": self.name, "preset": self.preset.name, "params": self._params(), "seed": self.seed}
+        return {"name": self.identity_name, "preset": self.preset.name, "params": self._params(), "seed": self.seed}
 
 
+@DEPTHS.register
 class SimDepth(_SimBase):
     """Metric depth: GT depth with the preset's depth noise (see sim_presets for the model)."""
 
-    name = "sim-depth"
+    identity_name = "sim-depth"
+    help = "simulated depth model: the synthetic world's depth with the preset's noise"
+    monocular = False  # it reads the synthetic world's truth, not the image: no video
+    estimates_intrinsics = True  # a K with the preset's focal error
 
     def _params(self) -> dict:
         return asdict(self.preset.depth)
@@ -170,10 +184,12 @@ class SimDepth(_SimBase):
         return DepthPrediction(depth=out, K=K_est)
 
 
+@SEGMENTERS.register
 class SimSegmenter(_SimBase):
     """Instance masks: GT visible masks with dropouts, boundary noise, false positives, class flips."""
 
-    name = "sim-segmenter"
+    identity_name = "sim-segmenter"
+    help = "simulated detector: the synthetic world's masks with dropouts, false positives, class flips"
 
     def _params(self) -> dict:
         return asdict(self.preset.detector)
@@ -318,6 +334,7 @@ def _flip(cls: str, wanted: set[str], u: float) -> str:
     return options[int(u * len(options)) % len(options)]
 
 
+@TRACKERS.register
 class SimTracker(_SimBase):
     """Point tracks from exact correspondences (GT depth, instances, object boxes, camera poses).
 
@@ -329,7 +346,8 @@ class SimTracker(_SimBase):
     move with the camera rotation only). Then the preset's tracker noise is applied.
     """
 
-    name = "sim-tracker"
+    identity_name = "sim-tracker"
+    help = "simulated point tracker: exact synthetic correspondences with the preset's noise"
 
     def _params(self) -> dict:
         return asdict(self.preset.tracker)

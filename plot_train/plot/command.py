@@ -48,7 +48,7 @@ BACKENDS = ("sim", "flow")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plot-train label`` (cheap: no heavy imports)."""
-    from plot_train.perception.registry import add_perception_arguments
+    from plot_train.perception.arguments import add_perception_arguments
 
     parser.add_argument("--data", required=True, help="dataset folder (synthetic world, KITTI root, video file "
                                                       "or frame folder)")
@@ -195,6 +195,7 @@ def _link(prev_last, first, perception, cfg):
 # ---------------------------------------------------------------------------------- run
 def _plan(args, cfg, size: int, out: Path, data: Path, perception_section: dict | None):
     """(jobs, synthetic, build_perception kwargs, sequences for lidar, real sequences, source) of a run."""
+    from plot_train.perception.registry import DEPTHS
     from plot_train.plot import command_layouts as L
     from plot_train.plot.command_backends import find_world, resolve_perception
 
@@ -207,7 +208,7 @@ def _plan(args, cfg, size: int, out: Path, data: Path, perception_section: dict 
     elif args.layout == "kitti-object":
         source = L.kitti_object_source(args, size)
         jobs = L.kitti_object_jobs(source, L.object_indices(args, len(source.mapping)), out)
-        if kw["depth"] == "lidar":
+        if "sequences" in DEPTHS.get(kw["depth"]).needs:
             # only the drives this shard reads are indexed (each a directory listing)
             lidar_seqs = L.object_drives(source, [int(j.frame_names[0]) for j in _shard(jobs, args)])
     else:

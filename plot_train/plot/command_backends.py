@@ -4,15 +4,17 @@ Precedence, per part (segmenter / depth / tracker), highest first:
     1. ``--segmenter / --depth / --tracker`` (and ``--boxes`` implies ``--segmenter boxes``);
     2. the ``--backend`` shorthand, when given;
     3. the config file's ``perception:`` section;
-    4. the default shorthand: ``sim`` on a synthetic world, ``flow`` elsewhere.
+    4. the default perception (``registry.default_backends``): the ``sim`` shorthand on a
+       synthetic world, ``flow`` elsewhere.
 
-Shorthands: ``sim`` = sim segmenter + sim depth + sim tracker (synthetic world only);
-``flow`` = sim segmenter + sim depth + OpenCV flow tracker on a synthetic world, and on real data
-``boxes`` (with ``--boxes``; ``none`` without) + ``lidar`` depth + ``flow`` tracker.
+Shorthands (``registry.shorthand_backends``): ``sim`` = sim segmenter + sim depth + sim tracker
+(synthetic world only); ``flow`` = sim segmenter + sim depth + OpenCV flow tracker on a synthetic
+world, and on real data ``boxes`` (with ``--boxes``; ``none`` without) + ``lidar`` depth + ``flow`` tracker.
 
 Options merge key by key: config ``*_options`` (only for the config's own backend name), then
-``--preset`` / ``--seed`` (sim backends), ``--boxes*`` (boxes segmenter), then ``--*-option KEY=VALUE``.
-Nothing here imports numpy or torch (the ``--help`` path stays cheap).
+``--preset`` / ``--seed`` (sim backends), ``--boxes*`` (the segmenter that needs boxes), then
+``--*-option KEY=VALUE``. What a backend needs (a monocular depth for video, the synthetic world,
+given boxes) is its registry declaration. Nothing here imports numpy or torch itself.
 """
 
 from __future__ import annotations
@@ -21,21 +23,15 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-PARTS = ("segmenter", "depth", "tracker")
-SHORTHANDS = ("sim", "flow")
-MONOCULAR_DEPTHS = ("hf-depth", "unidepth", "moge")
-INTRINSICS_DEPTHS = ("unidepth", "moge")  # depth models that estimate K (depth_models.estimate_sequence_intrinsics)
-
-
-def shorthand_backends(backend: str, *, synthetic: bool, has_boxes: bool) -> dict[str, str]:
-    """The (segmenter, depth, tracker) names a ``--backend`` shorthand stands for (module docstring)."""
-    if backend == "sim":
-        return {"segmenter": "sim", "depth": "sim", "tracker": "sim"}
-    if backend == "flow":
-        if synthetic:
-            return {"segmenter": "boxes" if has_boxes else "sim", "depth": "sim", "tracker": "flow"}
-        return {"segmenter": "boxes" if has_boxes else "none", "depth": "lidar", "tracker": "flow"}
-    raise SystemExit(f"plot-train label: --backend {backend!r}: expected one of {list(SHORTHANDS)}")
+from plot_train.perception.arguments import perception_kwargs
+from plot_train.perception.registry import (
+    DEPTHS,
+    PARTS,
+    REGISTRIES,
+    SEGMENTERS,
+    default_backends,
+    shorthand_backends,
+)
 
 
 def find_world(args: argparse.Namespace) -> Path | None:
@@ -56,22 +52,22 @@ def resolve_perception(args: argparse.Namespace, perception_section: dict | None
     video without a monocular depth model, sim backends off the synthetic world, the boxes
     segmenter without a boxes path.
     """
-    from plot_train.perception.registry import perception_kwargs
-
     section = dict(perception_section or {})
     has_boxes = bool(getattr(args, "boxes", None))
-    default = args.backend or ("sim" if synthetic else "flow")
-    short = shorthand_backends(default, synthetic=synthetic, has_boxes=has_boxes)
+    if args.backend is not None:
+        short = shorthand_backends(args.backend, synthetic=synthetic, has_boxes=has_boxes)
+    else:
+        short = default_backends(synthetic=synthetic, has_boxes=has_boxes)
     ns = argparse.Namespace(**vars(args))
     for part in PARTS:
         if getattr(args, part, None) is not None:
             continue
         if part == "segmenter" and has_boxes:
             ns.segmenter = "boxes"
-        elif args.backend is not None or part not in section:
+        elif args.backend is not None:  # a shorthand on the command line beats the config
             setattr(ns, part, short[part])
     try:
-        kw = perception_kwargs(ns, section, source=str(getattr(args, "config", None) or "config"))
+        kw = perception_kwargs(ns, section, source=str(getattr(args, "config", None) or "config"), defaults=short)
     except ValueError as exc:
         raise SystemExit(f"plot-train label: {exc}") from None
     _check(kw, world=world if world is not None else (Path(args.data) if synthetic else None), layout=layout,
@@ -81,26 +77,27 @@ def resolve_perception(args: argparse.Namespace, perception_section: dict | None
             opts = {"preset": args.preset, "seed": args.seed}
             opts.update(kw[f"{part}_options"])
             kw[f"{part}_options"] = opts
-    if kw["segmenter"] == "boxes":
+    if "boxes" in SEGMENTERS.get(kw["segmenter"]).needs:
         kw["segmenter_options"] = {**boxes_options(args), **kw["segmenter_options"]}
     return kw
 
 
 def _check(kw: dict, *, world: Path | None, layout: str, has_boxes: bool) -> None:
     names = {p: kw[p] for p in PARTS}
-    if layout == "video" and names["depth"] not in MONOCULAR_DEPTHS:
-        raise SystemExit(f"plot-train label: video needs --depth {'|'.join(MONOCULAR_DEPTHS)} (no LiDAR; "
+    if layout == "video" and not DEPTHS.get(names["depth"]).monocular:
+        monocular = "|".join(k for k in DEPTHS if DEPTHS.get(k).monocular)
+        raise SystemExit(f"plot-train label: video needs --depth {monocular} (no LiDAR; "
                          f"got --depth {names['depth']}, the default of real data when no depth is given)")
     if world is None:
-        sims = [f"--{p} sim" for p, n in names.items() if n == "sim"]
+        sims = [f"--{p} {n}" for p, n in names.items() if "world" in REGISTRIES[p].get(n).needs]
         if sims:
             raise SystemExit(f"plot-train label: {', '.join(sims)} needs a synthetic world (--data with world.json); "
                              f"on real data use e.g. --segmenter boxes|grounded-sam --depth lidar|hf-depth "
                              f"--tracker flow (or --backend flow)")
-    if names["segmenter"] == "boxes" and not has_boxes and "boxes" not in kw["segmenter_options"] \
-            and "path" not in kw["segmenter_options"]:
-        raise SystemExit("plot-train label: --segmenter boxes needs --boxes PATH (a folder of KITTI label_2 "
-                         "files, or a MOT det.txt with --boxes-format mot --boxes-class CLASS)")
+    given = has_boxes or "boxes" in kw["segmenter_options"] or "path" in kw["segmenter_options"]
+    if "boxes" in SEGMENTERS.get(names["segmenter"]).needs and not given:
+        raise SystemExit(f"plot-train label: --segmenter {names['segmenter']} needs --boxes PATH (a folder of "
+                         "KITTI label_2 files, or a MOT det.txt with --boxes-format mot --boxes-class CLASS)")
 
 
 def boxes_options(args: argparse.Namespace) -> dict[str, Any]:

@@ -182,12 +182,12 @@ def video_intrinsics(seqs: list, depth, depth_name: str, given: bool) -> str:
     """
     import numpy as np
 
-    from plot_train.plot.command_backends import INTRINSICS_DEPTHS
+    from plot_train.perception.registry import DEPTHS
 
     lines = []
     for seq in seqs:
         src = seq.meta.get("intrinsics_source", "unknown")
-        if given or depth_name not in INTRINSICS_DEPTHS:
+        if given or not DEPTHS.get(depth_name).estimates_intrinsics:
             K = np.asarray(seq.records[0].K)
             how = "given" if given else f"loader default guess ({src}): pass --intrinsics or --k-file, or use " \
                                         f"--depth unidepth|moge to estimate"

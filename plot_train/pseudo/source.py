@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from plot_train.data.kitti.objects import KittiObject
+from plot_train.perception.registry import shorthand_perception
 from plot_train.pseudo.cache import LabelCache, cache_key
 from plot_train.pseudo.serialize import body_frame_objects, labels_to_body
 from plot_train.pseudo.windows import WindowSpec
@@ -46,9 +47,9 @@ class PseudoSettings:
     window_mode: str = "sequence"
     window: int = 20
     plot: dict = field(default_factory=dict)
-    perception: dict = field(default_factory=lambda: {"segmenter": "sim", "depth": "sim", "tracker": "flow",
-                                                      "segmenter_options": {"preset": "default"},
-                                                      "depth_options": {"preset": "default"}})
+    # the flow shorthand, not the registry's default (sim, which `plot-train label` uses): training
+    # has always labeled with the real DIS flow tracker, and the sim tracker gives other labels
+    perception: dict = field(default_factory=lambda: shorthand_perception("flow", synthetic=True, preset="default"))
     labels_dir: str | None = None
 
     @staticmethod

@@ -46,7 +46,8 @@ def apply_h(H, pts):
 
 def test_protocol_and_identity():
     tr = FlowTracker()
-    assert isinstance(tr, PointTracker) and tr.name == "flow-dis"
+    assert isinstance(tr, PointTracker) and tr.name == "flow"  # the registry key
+    assert tr.identity()["name"] == "flow-dis"  # the name label-cache keys and sidecars hold (before the registry)
     assert tr.identity()["preset"] == "medium" and tr.identity()["fb_beta"] == 0.5
 
 

@@ -9,18 +9,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from plot_train.perception.arguments import parse_options
 from plot_train.perception.registry import (
     DEPTHS,
     SEGMENTERS,
     TRACKERS,
-    WEIGHT_LAYOUT,
     BackendUnavailable,
     build_depth,
     build_perception,
     build_segmenter,
     build_tracker,
-    parse_options,
-    weight_path,
+    weight_layout,
 )
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -29,11 +28,11 @@ RAW = SHARED / "kitti_raw_clip"
 
 
 def test_unknown_names_list_the_known_ones():
-    with pytest.raises(ValueError, match="unknown segmenter 'yolo'.*grounded-sam"):
+    with pytest.raises(ValueError, match="unknown segmenter backend 'yolo'.*grounded-sam"):
         build_segmenter("yolo")
     with pytest.raises(ValueError, match="unknown depth backend 'midas'.*hf-depth"):
         build_depth("midas")
-    with pytest.raises(ValueError, match="unknown tracker 'raft'.*cotracker"):
+    with pytest.raises(ValueError, match="unknown tracker backend 'raft'.*cotracker"):
         build_tracker("raft")
     assert set(SEGMENTERS) == {"sim", "boxes", "grounded-sam", "none"}
     assert set(DEPTHS) == {"sim", "lidar", "hf-depth", "unidepth", "moge"}
@@ -45,23 +44,34 @@ def test_segmenter_none_and_flow_tracker():
     with pytest.raises(ValueError, match="takes no options"):
         build_segmenter("none", options={"x": 1})
     trk = build_tracker("flow", options={"preset": "fast"})
-    assert trk.name == "flow-dis" and trk.identity()["preset"] == "fast"
+    assert trk.name == "flow" and trk.identity()["preset"] == "fast"
+    assert trk.identity()["name"] == "flow-dis"  # the cache keys' and sidecars' name from before the registry
     with pytest.raises(ValueError, match="perception backend 'flow': bad options \\['nonsense'\\]"):
         build_tracker("flow", options={"nonsense": 1})
 
 
 def test_weights_layout_errors_name_the_place(tmp_path):
+    from plot_train.perception.depth_models import HFDepth, MoGeDepth
+    from plot_train.perception.grounded_sam import GroundedSam
+    from plot_train.perception.point_trackers import CoTracker3
+
     with pytest.raises(BackendUnavailable, match="--weights DIR with DIR/cotracker3.pth"):
-        weight_path("cotracker", weights=None)
+        CoTracker3.weights[0].locate(None, backend="cotracker")
     with pytest.raises(BackendUnavailable, match=f"{tmp_path / 'moge' / 'model.pt'}"):
-        weight_path("moge", weights=tmp_path)
+        MoGeDepth.weights[0].locate(tmp_path, backend="moge")
     with pytest.raises(BackendUnavailable, match="option path="):
-        weight_path("hf-depth", weights=tmp_path, path=tmp_path / "elsewhere")
+        HFDepth.weights[0].locate(tmp_path, tmp_path / "elsewhere", backend="hf-depth")
     (tmp_path / "sam").mkdir()
     with pytest.raises(BackendUnavailable, match="has no config.json"):
-        weight_path("sam", weights=tmp_path, must_contain="config.json")
-    assert weight_path("sam", weights=tmp_path) == tmp_path / "sam"
-    assert WEIGHT_LAYOUT["grounding-dino"] == "grounding-dino" and WEIGHT_LAYOUT["hf-depth"] == "depth"
+        GroundedSam.SAM_WEIGHTS.locate(tmp_path, backend="grounded-sam")
+    with pytest.raises(BackendUnavailable, match="option sam_path="):
+        GroundedSam.SAM_WEIGHTS.locate(tmp_path, tmp_path / "nope", backend="grounded-sam")
+    (tmp_path / "sam" / "config.json").write_text("{}")
+    assert GroundedSam.SAM_WEIGHTS.locate(tmp_path, backend="grounded-sam") == tmp_path / "sam"
+    # the layout the docs and every user's weights folder follow (docs/label_your_own_video.md)
+    assert [(key, spec.sub_path) for _, key, spec in weight_layout()] == [
+        ("grounded-sam", "grounding-dino"), ("grounded-sam", "sam"), ("hf-depth", "depth"), ("unidepth", "unidepth"),
+        ("moge", "moge/model.pt"), ("cotracker", "cotracker3.pth"), ("alltracker", "alltracker.pth")]
 
 
 def test_build_perception_fails_once_before_running_anything(tmp_path):
@@ -75,6 +85,9 @@ def test_build_perception_fails_once_before_running_anything(tmp_path):
         build_perception(segmenter="none", depth="lidar", tracker="flow")
     with pytest.raises(ValueError, match="needs world="):
         build_perception(segmenter="sim", depth="sim", tracker="sim")
+    # no default inside the builder: the callers choose (registry.default_backends, the shorthands)
+    with pytest.raises(ValueError, match=r"no backend named for \['tracker'\]"):
+        build_perception(segmenter="none", depth="lidar", sequences=[])
 
 
 def test_build_perception_with_transformers_depth(tmp_path):
@@ -94,7 +107,7 @@ def test_build_perception_with_transformers_depth(tmp_path):
                                    ensure_multiple_of=14).save_pretrained(str(tmp_path / "depth"))
     perc = build_perception(segmenter="none", depth="hf-depth", tracker="flow", weights=tmp_path, device="cpu",
                             depth_options={"max_depth": 60.0})
-    assert perc.segmenter is None and perc.depth.name == "hf-depth" and perc.tracker.name == "flow-dis"
+    assert perc.segmenter is None and perc.depth.name == "hf-depth" and perc.tracker.name == "flow"
     ident = perc.identity()
     assert ident["segmenter"] is None and ident["depth"]["max_depth"] == 60.0 and ident["tracker"]["name"] == "flow-dis"
     from plot_train.data.frames import Frame
@@ -180,7 +193,7 @@ def test_lidar_depth_from_kitti_raw_sequences():
 def test_paper_configs_load_with_the_paper_settings(name):
     import yaml
 
-    from plot_train.perception.registry import perception_settings
+    from plot_train.perception.arguments import perception_settings
     from plot_train.plot.config import PlotConfig
 
     path = Path(__file__).resolve().parents[2] / "configs" / name
@@ -203,7 +216,7 @@ def test_paper_configs_load_with_the_paper_settings(name):
 
 
 def test_perception_settings_reject_bad_sections():
-    from plot_train.perception.registry import perception_settings
+    from plot_train.perception.arguments import perception_settings
 
     with pytest.raises(ValueError, match="unknown perception key"):
         perception_settings({"perception": {"segmentr": "grounded-sam"}}, source="x.yaml")
@@ -215,7 +228,7 @@ def test_perception_settings_reject_bad_sections():
 
 
 def test_fingerprint_tells_checkpoints_apart(tmp_path):
-    from plot_train.perception.registry import fingerprint
+    from plot_train.perception.weights import fingerprint
 
     a, b, c = tmp_path / "a" / "sam", tmp_path / "b" / "sam", tmp_path / "c" / "sam"
     for folder, cfg, weights in ((a, '{"hidden": 16}', b"0" * 100), (b, '{"hidden": 32}', b"0" * 100),
@@ -235,11 +248,15 @@ def test_command_line_flags_over_config_over_defaults():
 
     import yaml
 
-    from plot_train.perception.registry import add_perception_arguments, perception_kwargs
+    from plot_train.perception.arguments import add_perception_arguments, perception_kwargs
+    from plot_train.perception.registry import default_backends
 
     parser = argparse.ArgumentParser()
     add_perception_arguments(parser)
-    assert perception_kwargs(parser.parse_args([]))["segmenter"] == "grounded-sam"
+    with pytest.raises(ValueError, match="no segmenter backend named: pass --segmenter"):
+        perception_kwargs(parser.parse_args([]))
+    kw = perception_kwargs(parser.parse_args([]), defaults=default_backends(synthetic=False))
+    assert (kw["segmenter"], kw["depth"], kw["tracker"], kw["device"]) == ("none", "lidar", "flow", "auto")
     cfg = yaml.safe_load((Path(__file__).resolve().parents[2] / "configs" / "kitti_plot.yaml").read_text())
     args = parser.parse_args(["--tracker", "flow", "--weights", "/w", "--segmenter-option", "box_threshold=0.35",
                               "--depth-option", "resolution_level=5"])

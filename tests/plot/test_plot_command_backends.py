@@ -257,7 +257,7 @@ def _doc_commands() -> list[list[str]]:
 
 
 def test_every_label_command_of_the_doc_parses():
-    from plot_train.perception.registry import parse_options
+    from plot_train.perception.arguments import parse_options
     from plot_train.plot.command import load_label_config
     from plot_train.plot.command_backends import resolve_perception
 
