@@ -87,10 +87,10 @@ def add_perception_arguments(parser) -> None:
 
 def perception_kwargs(args, config: Mapping[str, Any] | None = None, source: str = "config",
                       defaults: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """Keyword arguments of :func:`~plot_train.perception.registry.build_perception` from parsed flags (see
+    """Keyword arguments of ``registry.build_perception`` from parsed flags (see
     :func:`add_perception_arguments`) over a config's ``perception:`` section over ``defaults``
-    (backend keys per part, e.g. :func:`~plot_train.perception.registry.default_backends`); a part none of them names raises
-    ValueError. Options merge key by key, flags winning."""
+    (backend keys per part, e.g. ``registry.default_backends(...)``); a part none of them names
+    raises ValueError. Options merge key by key, flags winning."""
     cfg = perception_settings(config, source=source) if config else {}
     out: dict[str, Any] = {}
     for part in PARTS:
@@ -140,7 +140,7 @@ PERCEPTION_KEYS = ("segmenter", "depth", "tracker", "weights", "device", "segmen
 
 def perception_settings(data: Mapping[str, Any] | None, source: str = "config") -> dict[str, Any]:
     """The ``perception:`` section of a label config (e.g. configs/kitti_plot.yaml) as keyword
-    arguments of :func:`~plot_train.perception.registry.build_perception`; a whole config with that section is accepted too.
+    arguments of ``registry.build_perception``; a whole config with that section is accepted too.
 
     Unknown keys, unknown backend names and non-mapping ``*_options`` raise ValueError naming the
     key and ``source``. Command-line flags override what this returns (the caller merges).

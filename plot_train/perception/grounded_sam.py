@@ -125,7 +125,8 @@ class GroundedSam(FromWeights):
     name = "grounded-sam"
     help = "GroundingDINO boxes from text prompts, masks by SAM (Hugging Face transformers)"
     DETECTOR_WEIGHTS = WeightSpec("grounding-dino", "Hugging Face folder of GroundingDINO (config.json, "
-                                  "model.safetensors, processor + tokenizer files), e.g. IDEA-Research/grounding-dino-base",
+                                  "model.safetensors, processor + tokenizer files), e.g. "
+                                  "IDEA-Research/grounding-dino-base",
                                   option="detector_path", must_contain="config.json")
     SAM_WEIGHTS = WeightSpec("sam", "Hugging Face folder of SAM (SamModel + SamProcessor), e.g. facebook/sam-vit-huge",
                              option="sam_path", must_contain="config.json")

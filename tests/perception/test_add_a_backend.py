@@ -182,7 +182,8 @@ def test_convention_key_is_name_and_identity_names_predate_the_registry(world):
     assert set(TRACKERS) >= {"flow", "cotracker", "alltracker", "sim"}
     # the names label-cache keys and sidecars hold: changing them would orphan every cache entry
     ident = build_perception(segmenter="sim", depth="sim", tracker="sim", world=world).identity()
-    assert [ident[p]["name"] for p in ("segmenter", "depth", "tracker")] == ["sim-segmenter", "sim-depth", "sim-tracker"]
+    names = [ident[p]["name"] for p in ("segmenter", "depth", "tracker")]
+    assert names == ["sim-segmenter", "sim-depth", "sim-tracker"]
     assert FlowTracker().identity()["name"] == "flow-dis"
 
 
