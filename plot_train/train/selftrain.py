@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from plot_train.data.kitti.objects import KittiObject
+from plot_train.plot.flags import BoxFlag
 from plot_train.pseudo.source import PlotLabelSource
 
 
@@ -70,7 +71,7 @@ def merge_window(frames: dict[str, tuple[list[KittiObject], list[list[str]], lis
         merged = []
         for o, f in zip(plot_objs, flags):
             o = dataclasses.replace(o)
-            if any(x.startswith("size_prior") for x in f):
+            if BoxFlag.uses_size_prior(f):
                 cands = [p for p in preds if p.type == o.type and (p.score or 0) >= rule.refine_score
                          and np.linalg.norm(_xz(p) - _xz(o)) < rule.match_distance]
                 if cands:
