@@ -3,8 +3,8 @@
 Everything general comes from :mod:`plot_train.geometry` (its conventions: KITTI rectified camera,
 x right, y down, z forward, metres; ``ry`` about +y with ry = 0 along +x, so a heading direction in
 the x-z plane is (cos ry, -sin ry); box7 = [x, y, z, h, w, l, ry], bottom-face centre). What is
-defined here is what only PLOT needs: scalar conveniences, the percentile extents of the box fit,
-and depth sampling at sub-pixel track positions.
+defined here is what only PLOT needs: scalar conveniences and depth sampling at sub-pixel track
+positions.
 """
 
 from __future__ import annotations
@@ -18,8 +18,7 @@ from plot_train.geometry.camera import project_points
 from plot_train.geometry.pca import pca_yaw as _pca_yaw
 from plot_train.geometry.registration import Registration, ransac_umeyama, ransac_umeyama_batch  # noqa: F401
 from plot_train.geometry.rotations import matrix_to_yaw as _matrix_to_yaw
-from plot_train.geometry.rotations import wrap_angle as _wrap_angle
-from plot_train.geometry.rotations import yaw_to_matrix  # noqa: F401  (re-exported)
+from plot_train.geometry.rotations import wrap_angle, yaw_to_matrix  # noqa: F401  (re-exported)
 from plot_train.geometry.transforms import invert_transform as invert  # noqa: F401  (re-exported)
 from plot_train.geometry.transforms import transform_points
 
@@ -36,12 +35,6 @@ def identity_registration(reason: str = "") -> Registration:
 
 
 # ---------------------------------------------------------------------------------- angles
-def wrap_angle(a):
-    """Wrap radians to [-pi, pi); a Python float for a scalar."""
-    out = _wrap_angle(a)
-    return float(out) if np.ndim(out) == 0 else out
-
-
 def matrix_to_yaw(R: np.ndarray) -> float:
     """Phi^-1 (the paper's inverse yaw map) as a float."""
     return float(_matrix_to_yaw(R))
@@ -60,23 +53,6 @@ def ry_to_alpha(ry: float, x: float, z: float) -> float:
 def pca_yaw(points: np.ndarray) -> float:
     """Yaw (KITTI ry) of the major axis of the x-z spread of ``points`` (N, 3), camera frame."""
     return float(_pca_yaw(points))
-
-
-# ---------------------------------------------------------------------------------- boxes
-def object_axes_extents(points: np.ndarray, ry: float, low: float, high: float):
-    """Percentile extents of ``points`` (N,3) along the object axes of yaw ``ry``.
-
-    Returns (center (3,) camera frame, lo (3,), hi (3,)) with lo/hi the percentiles of the
-    coordinates along (object x = l axis, camera y, object z = w axis). Kept here (not
-    ``geometry.pca.robust_extents``) because the box fit needs the percentiles of y apart
-    (the bottom sits on the cloud's lowest points, i.e. the largest y).
-    """
-    R = yaw_to_matrix(ry)  # columns: object axes in camera frame
-    local = points @ R  # coordinates along object x, y, z
-    lo = np.percentile(local, low, axis=0)
-    hi = np.percentile(local, high, axis=0)
-    center = R @ ((lo + hi) / 2)
-    return center, lo, hi
 
 
 # ---------------------------------------------------------------------------------- depth
