@@ -34,7 +34,7 @@ def test_label_configs_load(name):
 
     raw = yaml.safe_load((CONFIGS / name).read_text())
     cfg = PlotConfig.from_dict(raw["plot"])
-    assert cfg.hungarian_iou == 0.4 and cfg.window == 20
+    assert cfg.memory.hungarian_iou == 0.4 and cfg.window == 20
     assert perception_settings(raw)["segmenter"]
 
 

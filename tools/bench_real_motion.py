@@ -7,7 +7,7 @@ What runs (``--variants``):
       ``FlowTracker``; ``lidar`` depth = Velodyne scans projected into camera 2), then
       ``label_from_perception`` (its camera-motion stage: the tracks lifted with the depth, Umeyama in
       RANSAC per frame against the window's first frame), windows of ``PlotConfig.window`` (20, the
-      paper's) chained by ``plot_train.plot.command._link`` (one 2-frame background registration from
+      paper's) chained by ``plot_train.plot.pipeline.window_link`` (one 2-frame background registration from
       a window's first frame to the previous window's last; a failed link chains with the identity);
     * ``stage:R`` (diagnosis): ``estimate_camera_motion`` called directly with the PlotConfig values
       the labeler passes, on the raw LiDAR depth (R = 0) or on depth where every empty pixel takes the
@@ -134,7 +134,7 @@ def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = T
 
     Mirrors ``plot-train label``: ``window_spans(len(seq), size, min_last=min(5, size))`` windows and
     ``run_perception`` per window; with ``chain``, also the perception of the 2-frame window
-    (previous window's last frame, this window's first) that ``plot_train.plot.command._link``
+    (previous window's last frame, this window's first) that ``plot_train.plot.pipeline.window_link``
     registers (object_points=1), for the "stage" mode of :func:`camera_motion`.
     """
     from plot_train.data.frames import Window
@@ -166,21 +166,19 @@ def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = T
 
 
 def _camera_motion(wp, K, cfg, depth_fill: float, fill_edge: float, visibility_threshold=None):
-    """``estimate_camera_motion`` on precomputed perception with the PlotConfig values the labeler
-    passes, on the raw depth or on depth filled by :func:`fill_depth_nearest` (``depth_fill`` px)."""
-    from plot_train.plot.camera_motion import estimate_camera_motion
+    """``background_camera_motion`` (the labeler's camera-motion stage) on precomputed perception with
+    the PlotConfig's camera section, on the raw depth or on depth filled by :func:`fill_depth_nearest`
+    (``depth_fill`` px)."""
+    import dataclasses
 
-    g = wp.grounding
-    bg = g.background
+    from plot_train.plot.pipeline import background_camera_motion
+
     depths = wp.depths
     if depth_fill > 0:
         depths = np.stack([fill_depth_nearest(d, depth_fill, fill_edge) for d in depths])
-    cm = estimate_camera_motion(
-        g.tracks.tracks[:, bg], g.tracks.visibility[:, bg], depths, K,
-        visibility_threshold=cfg.visibility_threshold if visibility_threshold is None else visibility_threshold,
-        max_depth=cfg.background_max_depth, with_scale=cfg.with_scale, threshold=cfg.camera_ransac_threshold,
-        iterations=cfg.camera_ransac_iterations, min_common=cfg.camera_min_common, seed=cfg.seed)
-    return cm
+    camera = cfg.camera if visibility_threshold is None else \
+        dataclasses.replace(cfg.camera, visibility_threshold=visibility_threshold)
+    return background_camera_motion(wp.grounding, depths, K, camera, with_scale=cfg.with_scale, seed=cfg.seed)
 
 
 _HELD = re.compile(r"frame (\d+) could not be registered")
@@ -192,7 +190,7 @@ def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler"
 
     ``mode="labeler"``: exactly what ``plot-train label`` computes: ``label_from_perception`` (its
     camera-motion stage, with whatever depth handling the labeler has) and, between windows,
-    ``plot_train.plot.command._link`` (a failed link chains with the identity, as the command does).
+    ``plot_train.plot.pipeline.window_link`` (a failed link chains with the identity, as the command does).
     ``mode="stage"`` (diagnosis): ``estimate_camera_motion`` called directly on the raw LiDAR depth,
     or on depth filled by :func:`fill_depth_nearest` with ``depth_fill`` px, the links likewise.
     """
@@ -210,8 +208,7 @@ def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler"
         t0 = time.perf_counter()
         link = None
         if mode == "labeler":
-            from plot_train.plot.command import _link
-            from plot_train.plot.pipeline import label_from_perception
+            from plot_train.plot.pipeline import label_from_perception, window_link
 
             labels = label_from_perception(win, wp, cfg)
             cam = labels.cam_to_ref
@@ -221,7 +218,7 @@ def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler"
             log = labels.log[1:]
             t_cm += float(labels.stats.get("seconds_camera_motion", 0.0))
             if k > 0:
-                link = _link(perceived.windows[k - 1].frames[-1], win.frames[0], perceived.perception, cfg)
+                link = window_link(perceived.windows[k - 1].frames[-1], win.frames[0], perceived.perception, cfg)
         else:
             cm = _camera_motion(wp, K, cfg, depth_fill, fill_edge)
             cam, methods, n_pts, log = cm.cam_to_ref, list(cm.method), cm.n_points, cm.log

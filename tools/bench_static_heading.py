@@ -16,7 +16,6 @@ cue only turns a static box by 180 deg), so AP_BEV / AP_3D are unchanged and are
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +82,7 @@ def main() -> None:
     from plot_train.plot.config import PlotConfig
 
     rules = {"traffic / ego rule (default)": PlotConfig(),
-             "shape cue, then that rule": dataclasses.replace(PlotConfig(), static_shape_cue=True)}
+             "shape cue, then that rule": PlotConfig().replace(static_shape_cue=True)}
     print("Car labels within 1.5 m of a true car: within 30 deg / flipped (> 150 deg) / other\n")
     print("| world seed | perception | heading rule | static cars, PLOT static | static cars, PLOT moving "
           "| moving cars | Car AP_2D / AOS @0.5 Mod. | Car AP_3D@0.3 Mod. |")

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 DEPTH_RMSE_MAX = 80.0  # m, pixels farther are left out of the depth RMSE (tools/calibrate_sim.py)
-# PlotConfig fields that decide the perception run (queries); variants of one pass must agree on them
-_PERCEPTION_FIELDS = ("prompts", "object_points", "object_mask_erode", "background_points",
-                      "background_query_every", "background_margin", "seed")
+# PlotConfig fields that decide the perception run (prompts, and the queries: the grounding section
+# and the seed); variants of one pass must agree on them
+_PERCEPTION_FIELDS = ("prompts", "grounding", "seed")
 
 
 @dataclass

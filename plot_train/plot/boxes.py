@@ -2,7 +2,7 @@
 
 Convention (KITTI rectified camera; box7 = [x, y, z, h, w, l, ry], (x, y, z) bottom-face centre):
     * yaw comes from the motion stage (``motion``), never from the box fit;
-    * extents are percentiles (``extent_low`` .. ``extent_high``) of the points' coordinates along
+    * extents are percentiles (``boxes.extent_low`` .. ``extent_high``) of the points' coordinates along
       the object axes (l along the object x, w along the object z, h along camera y);
     * the bottom sits on the cloud's lowest points (the ``extent_high`` percentile of y, y down);
     * one size per track: the median over its frames of the per-frame extents;
@@ -25,6 +25,8 @@ import numpy as np
 
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.plot import _geom as G
+from plot_train.plot.config import BoxConfig
+from plot_train.plot.flags import BoxFlag
 
 
 @dataclass
@@ -56,22 +58,22 @@ def fit_extents(points: np.ndarray, ry: float, low: float, high: float, height_l
     return R @ bottom_local, size
 
 
-def fit_track_boxes(clouds: dict[int, np.ndarray], yaws: dict[int, float], cls: str, cfg,
-                    pad_px: float = 0.0, fy: float = 1.0) -> dict[int, FrameBox]:
+def fit_track_boxes(clouds: dict[int, np.ndarray], yaws: dict[int, float], cls: str, boxes: BoxConfig, *,
+                    pad_px: float, fy: float) -> dict[int, FrameBox]:
     """Boxes for the frames of one track; ``clouds[t]`` (n,3) camera t, ``yaws[t]`` KITTI ry in camera t.
 
     ``pad_px``: pixels the masks were eroded by before lifting; the cloud is then that many pixels
     short of the silhouette at top and bottom, so the fitted height grows by 2 * pad_px * z / fy
-    (z the cloud's median depth) and the bottom drops by pad_px * z / fy.
+    (z the cloud's median depth) and the bottom drops by pad_px * z / fy (``fy`` in pixels).
     """
     fits = {}
     sparse = []
     for t, pts in clouds.items():
         if t not in yaws:
             continue
-        if len(pts) >= cfg.min_box_points:
-            bottom, size = fit_extents(pts, yaws[t], cfg.extent_low, cfg.extent_high, cfg.height_low,
-                                           cfg.height_high)
+        if len(pts) >= boxes.min_box_points:
+            bottom, size = fit_extents(pts, yaws[t], boxes.extent_low, boxes.extent_high, boxes.height_low,
+                                       boxes.height_high)
             if pad_px > 0:
                 m = pad_px * float(np.median(pts[:, 2])) / fy
                 bottom = bottom + np.array([0.0, m, 0.0])
@@ -84,10 +86,10 @@ def fit_track_boxes(clouds: dict[int, np.ndarray], yaws: dict[int, float], cls: 
         size = np.median(np.stack([s for _, s in fits.values()]), 0)
         size = np.maximum(size, 0.1)
         grow = np.zeros(3)  # (h, w, l) metres added to a flat axis (one face seen)
-        prior = cfg.size_priors.get(cls)
-        if cfg.complete_flat_axes and prior is not None:
+        prior = boxes.size_priors.get(cls)
+        if boxes.complete_flat_axes and prior is not None:
             for a in (1, 2):  # width, length; the height is always seen whole
-                if size[a] < cfg.flat_axis_fraction * prior[a]:
+                if size[a] < boxes.flat_axis_fraction * prior[a]:
                     grow[a] = prior[a] - size[a]
                     size[a] = prior[a]
         for t, (bottom_fit, _) in fits.items():
@@ -99,17 +101,17 @@ def fit_track_boxes(clouds: dict[int, np.ndarray], yaws: dict[int, float], cls: 
                     axis = R[:, axis_col]
                     away = np.sign(axis @ loc) or 1.0  # the seen face is the near one: grow away from the camera
                     loc = loc + away * axis * grow[a] / 2
-                    flags.append("size_prior_axis")
+                    flags.append(BoxFlag.SIZE_PRIOR_AXIS)
             out[t] = FrameBox(loc, size.copy(), float(G.wrap_angle(yaws[t])), flags)
-    prior = cfg.size_priors.get(cls)
+    prior = boxes.size_priors.get(cls)
     for t in sparse:
-        if cfg.size_prior_fallback and prior is not None:
+        if boxes.size_prior_fallback and prior is not None:
             pts = clouds[t]
             h, w, length = prior
             med = np.median(pts, 0)
             ry = float(G.wrap_angle(yaws[t]))
             loc = med + np.array([0.0, h / 2, 0.0])
-            out[t] = FrameBox(loc, np.array([h, w, length]), ry, ["size_prior"])
+            out[t] = FrameBox(loc, np.array([h, w, length]), ry, [BoxFlag.SIZE_PRIOR])
     return out
 
 

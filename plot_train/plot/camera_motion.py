@@ -5,12 +5,12 @@ across depth edges: ``_geom.sample_depth``). For each frame t, Umeyama inside RA
 reference frame r = 0, giving ``cam_to_ref[t]`` (X_ref = cam_to_ref[t] @ X_t, metres).
 
 Masks of Eq. 4, as implemented:
-    M (depth mask): depth valid (> 0) and <= ``background_max_depth`` (50 m) in both frames.
+    M (depth mask): depth valid (> 0) and <= ``camera.background_max_depth`` (50 m) in both frames.
     V (mutual visibility): our tracks carry bool visibility, so a point counts for the pair (t, r)
       only if visible in both frames. The appendix's 0.6 threshold is applied per track as the
       minimum fraction of the window's frames it is visible in; less persistent tracks are left out
-      (if that leaves fewer than ``camera_min_common`` tracks, the threshold is dropped and logged).
-Chaining: a frame sharing at least ``camera_min_common`` usable tracks with the reference is
+      (if that leaves fewer than ``camera.min_common`` tracks, the threshold is dropped and logged).
+Chaining: a frame sharing at least ``camera.min_common`` usable tracks with the reference is
 registered to it directly (no drift); otherwise it is registered to its predecessor t-1 and
 composed with t-1's pose; if that fails too, it keeps t-1's pose (flagged not ok).
 RANSAC keeps moving objects that no detector masked from bending the ego-motion.
@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plot_train.plot import _geom as G
+from plot_train.plot.config import CameraConfig
 
 
 @dataclass
@@ -53,15 +54,15 @@ def lift_tracks(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarr
     return pts, z
 
 
-def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarray, *,
-                           visibility_threshold: float = 0.6, max_depth: float = 50.0,
-                           with_scale: bool = False, threshold: float = 0.3, iterations: int = 200,
-                           min_common: int = 30, seed: int = 0) -> CameraMotion:
+def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarray,
+                           camera: CameraConfig, *, with_scale: bool, seed: int) -> CameraMotion:
     """Eq. 4 for every frame against frame 0.
 
     Args:
         xy: (T, N, 2) background track pixels (x, y); vis: (T, N) bool.
         depths: (T, H, W) metric depth, 0 invalid. K: (3,3).
+        camera: the section of Eq. 4 (visibility and depth masks, RANSAC, direct vs chained).
+        with_scale: Sim(3) instead of SE(3). seed: RANSAC's (per pair, derived from it).
     Returns a CameraMotion; never raises on degenerate input (poses stay identity, ok False).
     """
     T = int(vis.shape[0])
@@ -75,11 +76,11 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
     if T <= 1:
         return CameraMotion(poses, ok, n_pts, rmse, method, log)
     pts, z = lift_tracks(xy, vis, depths, K)
-    valid = (z > 0) & (z <= max_depth)
-    eligible = vis.mean(0) >= visibility_threshold
-    if eligible.sum() < min_common:
+    valid = (z > 0) & (z <= camera.background_max_depth)
+    eligible = vis.mean(0) >= camera.visibility_threshold
+    if eligible.sum() < camera.min_common:
         log.append(f"camera motion: only {int(eligible.sum())} background tracks visible in >= "
-                   f"{visibility_threshold:.0%} of the window; visibility threshold dropped")
+                   f"{camera.visibility_threshold:.0%} of the window; visibility threshold dropped")
         eligible = np.ones_like(eligible)
     valid &= eligible[None]
     n_pts[0] = int(valid[0].sum())
@@ -92,21 +93,21 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
         # monocular depth noise grows with depth: weight the fit by 1 / z (a compromise: 1 / z^2, the
         # inverse variance, lets a few near points, e.g. an undetected moving car, dominate)
         w = 1.0 / np.maximum(np.minimum(src[:, 2], dst[:, 2]), 1.0)
-        reg = _adaptive_ransac(src, dst, w, with_scale=with_scale, threshold=threshold, iterations=iterations,
-                               seed=seed + 7919 * a + b)
+        reg = _adaptive_ransac(src, dst, w, with_scale=with_scale, threshold=camera.ransac_threshold,
+                               iterations=camera.ransac_iterations, seed=seed + 7919 * a + b)
         return reg, int(common.sum())
 
     for t in range(1, T):
         n_direct = int((valid[t] & valid[0]).sum())
         reg = None
-        if n_direct >= min_common:
+        if n_direct >= camera.min_common:
             reg, _ = register(t, 0)
             if reg is not None:
                 poses[t] = reg.matrix()
                 method[t] = "direct"
         if reg is None:
             reg_n, n_nb = register(t, t - 1)
-            if reg_n is not None and n_nb >= min(min_common, 6):
+            if reg_n is not None and n_nb >= min(camera.min_common, 6):
                 poses[t] = poses[t - 1] @ reg_n.matrix()
                 method[t] = "chained"
                 reg = reg_n
@@ -124,7 +125,7 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
 def _adaptive_ransac(src, dst, w, *, with_scale, threshold, iterations, seed, widen=4.0, min_inliers=8):
     """RANSAC-Umeyama whose inlier threshold adapts to the depth noise.
 
-    A fixed threshold (``camera_ransac_threshold``, 0.3 m) suits clean depth; with a monocular
+    A fixed threshold (``camera.ransac_threshold``, 0.3 m) suits clean depth; with a monocular
     depth model's few-percent noise, points at 20 m are off by a metre and a fixed 0.3 m keeps a
     handful of inliers and an unstable fit. So: a first RANSAC with ``widen`` x the threshold, then
     the threshold becomes 3 x the median residual of that model (never below the base threshold,

@@ -176,20 +176,10 @@ def _assemble_sequence(out: Path, seq: str, jobs: list[_Job], layout_synthetic: 
 
 
 def _link(prev_last, first, perception, cfg):
-    """cam(first of this window) -> cam(last of previous window) by a 2-frame camera registration."""
-    from plot_train.data.frames import Window
-    from plot_train.plot.camera_motion import estimate_camera_motion
-    from plot_train.plot.pipeline import depths_for_tracks, run_perception
+    """cam(first of this window) -> cam(last of previous window): ``pipeline.window_link``."""
+    from plot_train.plot.pipeline import window_link
 
-    wp = run_perception(Window(first.key[0], [prev_last, first]), perception, cfg.replace(object_points=1))
-    g = wp.grounding
-    cm = estimate_camera_motion(g.tracks.tracks[:, g.background], g.tracks.visibility[:, g.background],
-                                depths_for_tracks(wp.depths),
-                                first.K, visibility_threshold=0.0, max_depth=cfg.background_max_depth,
-                                with_scale=cfg.with_scale, threshold=cfg.camera_ransac_threshold,
-                                iterations=cfg.camera_ransac_iterations, min_common=cfg.camera_min_common,
-                                seed=cfg.seed)
-    return cm.cam_to_ref[1] if cm.ok[1] else None
+    return window_link(prev_last, first, perception, cfg)
 
 
 # ---------------------------------------------------------------------------------- run
@@ -225,13 +215,13 @@ def _shard(jobs, args):
 
 def load_label_config(args) -> tuple[object, dict | None]:
     """(PlotConfig, perception section or None) from --plot-preset and --config (module docstring)."""
-    from plot_train.plot.config import PlotConfig, preset
+    from plot_train.plot.config import preset
 
     cfg = preset(args.plot_preset)
     perception_section = None
     if args.config:
         plot_keys, perception_section = _yaml(args.config)
-        cfg = PlotConfig.from_dict({**cfg.to_dict(), **plot_keys}, source=args.config)
+        cfg = cfg.updated(plot_keys, source=args.config)
     return cfg, perception_section
 
 

@@ -1,55 +1,191 @@
-"""PLOT's hyper-parameters in one validated, serialisable dataclass.
+"""PLOT's hyper-parameters: one frozen, validated section per stage, plus the window-wide values.
 
 Defaults follow the paper's appendix "Hyperparameters for Pseudo-labeling" (PLOT.tex, ~l. 658):
 20-frame windows, track visibility 0.6 for camera motion, background depth <= 50 m, Hungarian
 IoU 0.4, an entry unmatched for 4 frames has left, tracklets under 5 frames dropped, moving when
 the world displacement exceeds 2 m, SE(3) by default with Sim(3) as an option. Everything else
 (sample counts, RANSAC thresholds, the outlier filter) is ours and documented field by field.
+
+Layout. ``PlotConfig`` holds what every stage shares (``window``, ``prompts``, ``seed`` and
+``with_scale``: the Sim(3) term models a drift of the depth's scale, which the camera's and the
+objects' registrations must both absorb) and one section per stage, each read by that stage alone:
+
+    grounding  query sampling (Sec. 3.1)                  grounding.ground_window
+    camera     camera motion (Eq. 4)                      camera_motion.estimate_camera_motion
+    memory     Global Object Memory (Sec. 3.3)            memory.run_memory
+    fusion     object registration and fusion (Eq. 6, 8)  fusion.fuse_object
+    outliers   the point-cloud outlier filter             fusion.remove_outliers
+    motion     motion state and yaw (Eq. 5, 7)            pipeline (the yaw stage)
+    boxes      box fitting and box scores                 boxes.fit_track_boxes
+
+``motion`` is a seventh section: the yaw and moving/static fields are read by none of the other six.
+
+Serialised form. ``to_dict()`` is *flat* (one key per field, in ``FLAT_ORDER``): the label cache
+key, the sidecars and the reports hold it, so its keys, order and values never change. A section
+field's flat key is its name, or the name in its ``flat`` metadata where the flat key carries the
+section's prefix (``camera.ransac_threshold`` <-> ``camera_ransac_threshold``, ``fusion.enabled``
+<-> ``fusion``). ``from_dict`` / ``from_yaml`` read flat keys, sections (``camera: {...}``) or a mix;
+``replace`` takes flat keys or whole section objects.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 OUTLIER_FILTERS = ("statistical", "radius", "dbscan", "none")
+STATIC_YAW_METHODS = ("pca", "lshape", "auto")
 
 
-@dataclass
-class PlotConfig:
-    """Every knob of the PLOT labeler. Units: metres, pixels, frames; angles in radians."""
+def _flat(default: Any, name: str) -> Any:
+    """A section field whose flat key (``PlotConfig.to_dict``) is ``name``."""
+    return field(default=default, metadata={"flat": name})
 
-    # --- windows (appendix: 20-frame non-overlapping windows) ---
-    window: int = 20
-    prompts: tuple[str, ...] = ("Car", "Pedestrian")
-    seed: int = 0
 
-    # --- temporal grounding (Sec. 3.1) ---
+def _flat_name(cls: type, attr: str) -> str:
+    return next(f.metadata.get("flat", f.name) for f in dataclasses.fields(cls) if f.name == attr)
+
+
+def _bad(section: Any, attr: str, why: str) -> None:
+    cls = type(section)
+    qualified = f"{cls.SECTION}.{attr}" if hasattr(cls, "SECTION") else attr
+    flat = _flat_name(cls, attr)
+    raise ValueError(f"{cls.__name__}: field '{qualified}' (flat key '{flat}') = {getattr(section, attr)!r}: {why}")
+
+
+def _check_at_least_one(section: Any, *attrs: str) -> None:
+    for a in attrs:
+        if int(getattr(section, a)) < 1:
+            _bad(section, a, "must be >= 1")
+
+
+def _check_unit_interval(section: Any, *attrs: str) -> None:
+    for a in attrs:
+        if not 0.0 <= float(getattr(section, a)) <= 1.0:
+            _bad(section, a, "must lie in [0, 1]")
+
+
+def _check_positive(section: Any, *attrs: str) -> None:
+    for a in attrs:
+        if float(getattr(section, a)) <= 0:
+            _bad(section, a, "must be > 0")
+
+
+@dataclass(frozen=True)
+class GroundingConfig:
+    """Query sampling of temporal grounding (Sec. 3.1). Units: pixels, counts, frames."""
+
+    SECTION = "grounding"
     object_points: int = 48  # query points sampled inside each predicted mask, per frame
     object_mask_erode: int = 1  # px; query points avoid the mask boundary (depth bleeding)
     background_points: int = 600  # background queries in total over the window
     background_query_every: int = 5  # background queries are sampled every N frames (and at frame 0)
     background_margin: int = 8  # px; background queries keep this far from any object mask
     background_exclude_boxes: bool = True  # and out of every instance's whole 2D box (real traffic)
-    hungarian_iou: float = 0.4  # appendix: IoU threshold tracked vs predicted mask
-    min_tracked_points: int = 3  # visible tracked points needed to draw a tracked mask (convex hull)
 
-    # --- camera motion (Sec. 3.2, Eq. 4) ---
+    def __post_init__(self) -> None:
+        _check_at_least_one(self, "object_points", "background_query_every")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera motion from background tracks (Sec. 3.2, Eq. 4). Units: metres, counts."""
+
+    SECTION = "camera"
     visibility_threshold: float = 0.6  # min fraction of the window a background track is visible in
     background_max_depth: float = 50.0  # m; background points deeper than this are left out
-    with_scale: bool = False  # Sim(3) instead of SE(3)
-    camera_ransac_threshold: float = 0.3  # m
-    camera_ransac_iterations: int = 200
-    camera_min_common: int = 30  # tracks shared with the reference frame to register directly
+    ransac_threshold: float = _flat(0.3, "camera_ransac_threshold")  # m
+    ransac_iterations: int = _flat(200, "camera_ransac_iterations")
+    min_common: int = _flat(30, "camera_min_common")  # tracks shared with the reference to register directly
 
-    # --- object motion (Eq. 5-7) ---
+    def __post_init__(self) -> None:
+        _check_at_least_one(self, "ransac_iterations")
+        _check_unit_interval(self, "visibility_threshold")
+        _check_positive(self, "background_max_depth", "ransac_threshold")
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    """Global Object Memory (Sec. 3.3): matching, entering and leaving, clean-up checks.
+
+    Units: IoU and fractions in [0, 1], metres, frames. ``discard_incoherent`` also drops a track
+    whose fused cloud spans more than ``incoherent_max_size`` (checked after fusion).
+    """
+
+    SECTION = "memory"
+    hungarian_iou: float = 0.4  # appendix: IoU threshold tracked vs predicted mask
+    min_tracked_points: int = 3  # visible tracked points needed to draw a tracked mask (convex hull)
+    tau: float = 0.5  # a detection opens a new entry only with score > tau
+    max_missed: int = 4  # appendix: unmatched for 4 consecutive frames -> left
+    min_track_length: int = 5  # appendix: tracklets shorter than 5 frames are dropped
+    class_vote: bool = _flat(True, "gom_class_vote")
+    merge_duplicates: bool = _flat(True, "gom_merge_duplicates")
+    relink: bool = _flat(True, "gom_relink")
+    discard_incoherent: bool = _flat(True, "gom_discard_incoherent")
+    merge_iou: float = 0.5  # tracked-mask IoU of two entries at a shared frame to call them one
+    merge_min_fraction: float = 0.5  # ... at this fraction of their shared frames
+    relink_distance: float = 2.0  # m; a left entry revives if a detection's 3D centre is this close
+    incoherent_max_size: float = 12.0  # m; a fused cloud larger than this is not one object
+    incoherent_depth_jump: float = 0.35  # relative depth jump of an entry's centre between matched frames
+
+    def __post_init__(self) -> None:
+        _check_at_least_one(self, "max_missed", "min_track_length")
+        _check_unit_interval(self, "hungarian_iou", "tau", "merge_iou", "merge_min_fraction")
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Object registration (Eq. 6) and trajectory-guided shape fusion (Eq. 8). Units: metres, pixels."""
+
+    SECTION = "fusion"
+    enabled: bool = _flat(True, "fusion")
+    static_ego_registration: bool = True  # frames where the object's points fit the ego-motion use it
+    # frames spread over the track tried as its reference (plus the frame with the most points); the
+    # one with the least total registration error wins (Eq. 8)
+    ref_candidates: int = _flat(3, "fusion_ref_candidates")
+    points_per_frame: int = _flat(400, "fusion_points_per_frame")  # cap of lifted mask points per frame
+    mask_erode: int = _flat(1, "fusion_mask_erode")  # px, so depth edges do not bleed into the cloud
+    # m (+10 % of the depth): mask pixels this far from the mask's median depth are background seen
+    # through the mask's edge, not the object
+    depth_gate: float = 4.0
     object_ransac_threshold: float = 0.25  # m
     object_ransac_iterations: int = 60
     object_yaw_only: bool = True  # object registrations keep yaw + translation only (ground motion)
     ego_relative_gate: float = 0.05  # static check: points fit the ego-motion within 5 % of their depth
     object_min_common: int = 6  # tracked object points shared by two frames to register them
+
+    def __post_init__(self) -> None:
+        _check_at_least_one(self, "ref_candidates", "object_ransac_iterations")
+        _check_positive(self, "object_ransac_threshold")
+
+
+@dataclass(frozen=True)
+class OutlierConfig:
+    """The Open3D outlier filter of lifted and fused clouds. Units: metres, counts."""
+
+    SECTION = "outliers"
+    method: str = _flat("statistical", "outlier_filter")  # one of OUTLIER_FILTERS
+    statistical_neighbors: int = 20
+    statistical_std_ratio: float = 2.0
+    radius_radius: float = 0.5  # m
+    radius_min_points: int = 5
+    dbscan_eps: float = 0.6  # m
+    dbscan_min_points: int = 5
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "dbscan_eps", "radius_radius")
+        if self.method not in OUTLIER_FILTERS:
+            _bad(self, "method", f"must be one of {OUTLIER_FILTERS}")
+
+
+@dataclass(frozen=True)
+class MotionConfig:
+    """Motion state and yaw (Eq. 5-7). Units: metres, frames, radians."""
+
+    SECTION = "motion"
     moving_displacement: float = 2.0  # m; appendix: moving when displacement exceeds this
     yaw_smoothing_frames: int = 3  # half-width of the local fit of the world trajectory direction
     static_yaw: str = "auto"  # "pca" (paper), "lshape" (BEV rectangle fit), "auto": lshape on crisp clouds else pca
@@ -60,39 +196,23 @@ class PlotConfig:
     static_shape_cue: bool = False
     shape_cue_margin: float = 1.0  # |car_rear_score| needed to decide by shape
 
-    # --- Global Object Memory (Sec. 3.3) ---
-    tau: float = 0.5  # a detection opens a new entry only with score > tau
-    max_missed: int = 4  # appendix: unmatched for 4 consecutive frames -> left
-    min_track_length: int = 5  # appendix: tracklets shorter than 5 frames are dropped
-    gom_class_vote: bool = True
-    gom_merge_duplicates: bool = True
-    gom_relink: bool = True
-    gom_discard_incoherent: bool = True
-    merge_iou: float = 0.5  # tracked-mask IoU of two entries at a shared frame to call them one
-    merge_min_fraction: float = 0.5  # ... at this fraction of their shared frames
-    relink_distance: float = 2.0  # m; a left entry revives if a detection's 3D centre is this close
-    incoherent_max_size: float = 12.0  # m; a fused cloud larger than this is not one object
-    incoherent_depth_jump: float = 0.35  # relative depth jump of an entry's centre between matched frames
+    def __post_init__(self) -> None:
+        _check_positive(self, "moving_displacement")
+        if float(self.shape_cue_margin) < 0:
+            _bad(self, "shape_cue_margin", "must be >= 0")
+        if self.static_yaw not in STATIC_YAW_METHODS:
+            _bad(self, "static_yaw", "must be 'pca', 'lshape' or 'auto'")
 
-    # --- shape fusion (Sec. 3.4, Eq. 8) ---
-    fusion: bool = True
-    static_ego_registration: bool = True  # frames where the object's points fit the ego-motion use it
-    fusion_ref_candidates: int = 3  # frames spread over the track tried as its reference (plus the frame
-    # with the most points); the one with the least total registration error wins (Eq. 8)
-    fusion_points_per_frame: int = 400  # cap of lifted mask points per frame
-    fusion_mask_erode: int = 1  # px, so depth edges do not bleed into the cloud
-    depth_gate: float = 4.0  # m (+10 % of the depth): mask pixels this far from the mask's median depth
-    # are background seen through the mask's edge, not the object
-    outlier_filter: str = "statistical"  # one of OUTLIER_FILTERS
-    statistical_neighbors: int = 20
-    statistical_std_ratio: float = 2.0
-    radius_radius: float = 0.5  # m
-    radius_min_points: int = 5
-    dbscan_eps: float = 0.6  # m
-    dbscan_min_points: int = 5
-    recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
 
-    # --- box fitting ---
+def _kitti_size_priors() -> dict[str, tuple[float, float, float]]:
+    return {"Car": (1.52, 1.63, 3.88), "Pedestrian": (1.76, 0.66, 0.84), "Cyclist": (1.74, 0.60, 1.76)}
+
+
+@dataclass(frozen=True)
+class BoxConfig:
+    """Box fitting (boxes.py) and the scores of boxes. Units: percentiles, counts, metres."""
+
+    SECTION = "boxes"
     extent_low: float = 5.0  # percentile, horizontal extents (l, w): fused monocular clouds smear along rays
     extent_high: float = 95.0  # percentile
     height_low: float = 1.0  # percentile, height (top)
@@ -101,70 +221,117 @@ class PlotConfig:
     size_prior_fallback: bool = True
     complete_flat_axes: bool = True  # an axis seen under this fraction of the prior (one face only) takes
     flat_axis_fraction: float = 0.6  # the prior's extent, the box growing away from the camera (flagged)
-    size_priors: dict[str, tuple[float, float, float]] = field(
-        default_factory=lambda: {"Car": (1.52, 1.63, 3.88), "Pedestrian": (1.76, 0.66, 0.84),
-                                 "Cyclist": (1.74, 0.60, 1.76)}
-    )  # (h, w, l) m, KITTI class means; used only for too-sparse clouds
+    # (h, w, l) m, KITTI class means; used only for too-sparse clouds and flat axes
+    size_priors: dict[str, tuple[float, float, float]] = field(default_factory=_kitti_size_priors)
+    recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
 
     def __post_init__(self) -> None:
-        self.prompts = tuple(self.prompts)
-        self.size_priors = {str(k): tuple(float(x) for x in v) for k, v in dict(self.size_priors).items()}
-        self.validate()
-
-    def validate(self, source: str = "PlotConfig") -> None:
-        """Raise ValueError naming the field for an out-of-range value."""
-
-        def bad(name: str, why: str) -> None:
-            raise ValueError(f"{source}: field '{name}' = {getattr(self, name)!r}: {why}")
-
-        for name in ("window", "object_points", "max_missed", "min_track_length", "fusion_ref_candidates",
-                     "camera_ransac_iterations", "object_ransac_iterations", "background_query_every"):
-            if int(getattr(self, name)) < 1:
-                bad(name, "must be >= 1")
-        for name in ("hungarian_iou", "visibility_threshold", "tau", "merge_iou", "merge_min_fraction"):
-            if not 0.0 <= float(getattr(self, name)) <= 1.0:
-                bad(name, "must lie in [0, 1]")
-        for name in ("background_max_depth", "camera_ransac_threshold", "object_ransac_threshold",
-                     "moving_displacement", "dbscan_eps", "radius_radius"):
-            if float(getattr(self, name)) <= 0:
-                bad(name, "must be > 0")
-        if float(self.shape_cue_margin) < 0:
-            bad("shape_cue_margin", "must be >= 0")
-        if self.static_yaw not in ("pca", "lshape", "auto"):
-            bad("static_yaw", "must be 'pca', 'lshape' or 'auto'")
-        if self.outlier_filter not in OUTLIER_FILTERS:
-            bad("outlier_filter", f"must be one of {OUTLIER_FILTERS}")
+        priors = {str(k): tuple(float(x) for x in v) for k, v in dict(self.size_priors).items()}
+        object.__setattr__(self, "size_priors", priors)
         if not 0 <= self.extent_low < self.extent_high <= 100:
-            bad("extent_low", "need 0 <= extent_low < extent_high <= 100")
+            _bad(self, "extent_low", "need 0 <= extent_low < extent_high <= 100")
         if not 0 <= self.height_low < self.height_high <= 100:
-            bad("height_low", "need 0 <= height_low < height_high <= 100")
-        for k, v in self.size_priors.items():
+            _bad(self, "height_low", "need 0 <= height_low < height_high <= 100")
+        for k, v in priors.items():
             if len(v) != 3 or min(v) <= 0:
-                raise ValueError(f"{source}: field 'size_priors.{k}' must be three positive (h, w, l) metres")
+                raise ValueError(f"BoxConfig: field 'boxes.size_priors.{k}' (flat key 'size_priors') must be "
+                                 f"three positive (h, w, l) metres, got {v!r}")
+
+
+SECTIONS: dict[str, type] = {"grounding": GroundingConfig, "camera": CameraConfig, "memory": MemoryConfig,
+                             "fusion": FusionConfig, "outliers": OutlierConfig, "motion": MotionConfig,
+                             "boxes": BoxConfig}
+TOP_LEVEL = ("window", "prompts", "seed", "with_scale")
+
+# The flat form's key order: that of the one flat dataclass this config grew from. Reports and
+# configs written with it list keys in this order; it must not change.
+FLAT_ORDER = (
+    "window", "prompts", "seed",
+    "object_points", "object_mask_erode", "background_points", "background_query_every", "background_margin",
+    "background_exclude_boxes", "hungarian_iou", "min_tracked_points",
+    "visibility_threshold", "background_max_depth", "with_scale", "camera_ransac_threshold",
+    "camera_ransac_iterations", "camera_min_common",
+    "object_ransac_threshold", "object_ransac_iterations", "object_yaw_only", "ego_relative_gate",
+    "object_min_common", "moving_displacement", "yaw_smoothing_frames", "static_yaw", "resolve_static_flip",
+    "static_shape_cue", "shape_cue_margin",
+    "tau", "max_missed", "min_track_length", "gom_class_vote", "gom_merge_duplicates", "gom_relink",
+    "gom_discard_incoherent", "merge_iou", "merge_min_fraction", "relink_distance", "incoherent_max_size",
+    "incoherent_depth_jump",
+    "fusion", "static_ego_registration", "fusion_ref_candidates", "fusion_points_per_frame", "fusion_mask_erode",
+    "depth_gate", "outlier_filter", "statistical_neighbors", "statistical_std_ratio", "radius_radius",
+    "radius_min_points", "dbscan_eps", "dbscan_min_points", "recovered_score_factor",
+    "extent_low", "extent_high", "height_low", "height_high", "min_box_points", "size_prior_fallback",
+    "complete_flat_axes", "flat_axis_fraction", "size_priors",
+)
+
+
+def _flat_index() -> dict[str, tuple[str | None, str]]:
+    """Flat key -> (section name, or None for a top-level field; attribute name)."""
+    index: dict[str, tuple[str | None, str]] = {name: (None, name) for name in TOP_LEVEL}
+    for sec, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            flat = f.metadata.get("flat", f.name)
+            if flat in index:
+                raise RuntimeError(f"PlotConfig: flat key '{flat}' defined twice ({index[flat]} and {sec})")
+            index[flat] = (sec, f.name)
+    if set(index) != set(FLAT_ORDER) or len(FLAT_ORDER) != len(index):
+        raise RuntimeError(f"PlotConfig: FLAT_ORDER and the sections disagree on "
+                           f"{sorted(set(index) ^ set(FLAT_ORDER))}")
+    return index
+
+
+FLAT_KEYS: dict[str, tuple[str | None, str]] = _flat_index()
+
+
+def _plain(value: Any) -> Any:
+    """A field value as plain JSON / YAML data (tuples become lists)."""
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+@dataclass(frozen=True)
+class PlotConfig:
+    """Every knob of the PLOT labeler (see the module docstring). Units: metres, pixels, frames; radians."""
+
+    window: int = 20  # appendix: 20-frame non-overlapping windows
+    prompts: tuple[str, ...] = ("Car", "Pedestrian")
+    seed: int = 0
+    with_scale: bool = False  # Sim(3) instead of SE(3), for the camera's and the objects' registrations
+    grounding: GroundingConfig = field(default_factory=GroundingConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    outliers: OutlierConfig = field(default_factory=OutlierConfig)
+    motion: MotionConfig = field(default_factory=MotionConfig)
+    boxes: BoxConfig = field(default_factory=BoxConfig)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "prompts", tuple(self.prompts))
+        for name, cls in SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"PlotConfig: section '{name}' must be a {cls.__name__}, got "
+                                 f"{type(getattr(self, name)).__name__} (flat keys go through "
+                                 f"PlotConfig.from_dict or PlotConfig.replace)")
+        if int(self.window) < 1:
+            raise ValueError(f"PlotConfig: field 'window' = {self.window!r}: must be >= 1")
 
     # ------------------------------------------------------------------ (de)serialisation
     @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, source: str = "config") -> PlotConfig:
-        """Build from a plain dict (e.g. parsed YAML); unknown keys raise ValueError naming them.
+    def from_dict(cls, data: Mapping[str, Any] | None, source: str = "config") -> PlotConfig:
+        """Build from a plain dict (e.g. parsed YAML) of flat keys and / or sections over the defaults.
 
-        A nested ``{"plot": {...}}`` dict is accepted too (the experiment YAML's section).
+        A nested ``{"plot": {...}}`` dict is accepted too (the experiment YAML's section). Unknown
+        keys, a section field given under the wrong section, and one field given twice raise
+        ValueError naming the key and ``source``.
         """
-        data = dict(data or {})
-        if set(data) == {"plot"} and isinstance(data["plot"], dict):
-            data = dict(data["plot"])
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"{source}: unknown PLOT config key(s) {unknown}; known keys: {sorted(known)}")
-        try:
-            cfg = cls(**data)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{source}: {exc}") from exc
-        return cfg
+        return cls().updated(data, source)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> PlotConfig:
-        """Load a YAML file (flat keys, or a ``plot:`` section)."""
+        """Load a YAML file (flat keys and / or sections, or all of it under a ``plot:`` key)."""
         import yaml
 
         path = Path(path)
@@ -177,15 +344,91 @@ class PlotConfig:
         return cls.from_dict(data, source=str(path))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON/YAML-serialisable dict (tuples become lists)."""
-        out = dataclasses.asdict(self)
-        out["prompts"] = list(self.prompts)
-        out["size_priors"] = {k: list(v) for k, v in self.size_priors.items()}
+        """The flat, JSON / YAML-serialisable dict (keys in ``FLAT_ORDER``; tuples become lists)."""
+        out = {}
+        for flat in FLAT_ORDER:
+            sec, attr = FLAT_KEYS[flat]
+            out[flat] = _plain(getattr(self if sec is None else getattr(self, sec), attr))
+        return out
+
+    def to_section_dict(self) -> dict[str, Any]:
+        """The sectioned form (``{"window": .., "camera": {"ransac_threshold": ..}, ..}``); ``from_dict`` reads it."""
+        out: dict[str, Any] = {name: _plain(getattr(self, name)) for name in TOP_LEVEL}
+        for sec in SECTIONS:
+            out[sec] = {f.name: _plain(getattr(getattr(self, sec), f.name))
+                        for f in dataclasses.fields(getattr(self, sec))}
         return out
 
     def replace(self, **changes: Any) -> PlotConfig:
-        """A copy with some fields changed (validated)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (validated): flat keys, or a whole section object by name."""
+        return self.updated(changes, source="PlotConfig.replace")
+
+    def updated(self, data: Mapping[str, Any] | None, source: str = "config") -> PlotConfig:
+        """A copy with the keys of ``data`` (flat, sectioned, or section objects) applied; see ``from_dict``."""
+        data = dict(data or {})
+        if set(data) == {"plot"} and isinstance(data["plot"], Mapping):
+            data = dict(data["plot"])
+        top, sections, whole = _route(data, source)
+        try:
+            new = {sec: dataclasses.replace(whole.get(sec, getattr(self, sec)), **attrs)
+                   for sec, attrs in sections.items()}
+            new.update({sec: obj for sec, obj in whole.items() if sec not in new})
+            return dataclasses.replace(self, **top, **new)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{source}: {exc}") from exc
+
+
+def _route(data: dict[str, Any], source: str):
+    """Split flat / sectioned keys into (top-level changes, {section: {attr: value}}, {section: object})."""
+    top: dict[str, Any] = {}
+    sections: dict[str, dict[str, Any]] = {}
+    whole: dict[str, Any] = {}
+    given: dict[tuple[str | None, str], str] = {}  # (section, attr) -> the key it was given as
+    unknown: list[str] = []
+
+    def put(sec: str | None, attr: str, value: Any, key: str) -> None:
+        if (sec, attr) in given:
+            raise ValueError(f"{source}: PLOT config field '{attr if sec is None else f'{sec}.{attr}'}' given "
+                             f"twice, as '{given[(sec, attr)]}' and as '{key}'")
+        given[(sec, attr)] = key
+        (top if sec is None else sections.setdefault(sec, {}))[attr] = value
+
+    for key, value in data.items():
+        if key in SECTIONS and isinstance(value, SECTIONS[key]):
+            whole[key] = value
+        elif key in SECTIONS and isinstance(value, Mapping):
+            for attr, v in value.items():
+                put(key, _section_attr(key, str(attr), source), v, f"{key}.{attr}")
+        elif key in FLAT_KEYS:
+            put(*FLAT_KEYS[key], value, key)
+        elif key in SECTIONS:
+            raise ValueError(f"{source}: PLOT config section '{key}' must be a mapping of "
+                             f"{SECTIONS[key].__name__} fields, got {type(value).__name__}")
+        else:
+            unknown.append(str(key))
+    if unknown:
+        raise ValueError(f"{source}: unknown PLOT config key(s) {sorted(unknown)}; known keys: {sorted(FLAT_KEYS)} "
+                         f"and the sections {sorted(SECTIONS)}")
+    both = sorted(set(whole) & set(sections))
+    if both:
+        raise ValueError(f"{source}: PLOT config section '{both[0]}' given whole and field by field")
+    return top, sections, whole
+
+
+def _section_attr(sec: str, attr: str, source: str) -> str:
+    """``attr`` if it is a field of section ``sec``, else a ValueError that says where it belongs."""
+    names = {f.name for f in dataclasses.fields(SECTIONS[sec])}
+    if attr in names:
+        return attr
+    home = FLAT_KEYS.get(attr)
+    if home is not None and home[0] == sec:
+        hint = f"; in the section it is called '{sec}.{home[1]}'"
+    elif home is not None:
+        hint = f"; it belongs {'at the top level' if home[0] is None else f'to {home[0]}.{home[1]}'}"
+    else:
+        hint = ""
+    raise ValueError(f"{source}: '{sec}.{attr}' is not a field of the PLOT config section '{sec}' "
+                     f"(its fields: {sorted(names)}){hint}")
 
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -1,7 +1,7 @@
 """Trajectory-guided shape fusion (PLOT Sec. 3.4, Eq. 8).
 
 For one object track:
-    1. reference frame r: of ``fusion_ref_candidates`` frames spread over the track's observed
+    1. reference frame r: of ``fusion.ref_candidates`` frames spread over the track's observed
        frames, the one whose registrations (Eq. 6) of all the track's frames have the least total
        error (mean inlier RMSE, each failed registration costing the RANSAC threshold twice);
     2. per observed frame t, the matched predicted mask (eroded) is lifted with depth, gated
@@ -10,7 +10,7 @@ For one object track:
     3. outliers removed with Open3D: statistical (``remove_statistical_outlier``), radius
        (``remove_radius_outlier``) or DBSCAN (``cluster_dbscan``, largest cluster kept);
     4. the cloud is re-projected into every frame t with a registration by the inverse transform.
-Without fusion (``fusion=False``) each frame keeps its own lifted mask points.
+Without fusion (``fusion.enabled`` False) each frame keeps its own lifted mask points.
 
 Convention: points in metres; ``to_ref[t]`` (4,4) maps camera t's object points to camera r.
 """
@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plot_train.plot import _geom as G
+from plot_train.plot.config import FusionConfig, OutlierConfig
+from plot_train.plot.flags import BoxFlag
 from plot_train.plot.motion import ObjectPoints, register_object_pairs
 
 REF_PROBE_FRAMES = 8  # frames on which the reference candidates are compared
@@ -94,34 +96,39 @@ def lift_mask(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, *, erode: int,
     return G.backproject(np.stack([u[keep], v[keep]], 1).astype(float), z[keep], K)
 
 
-def remove_outliers(points: np.ndarray, method: str, *, statistical_neighbors: int = 20,
-                    statistical_std_ratio: float = 2.0, radius_radius: float = 0.5, radius_min_points: int = 5,
-                    dbscan_eps: float = 0.6, dbscan_min_points: int = 5) -> np.ndarray:
-    """Open3D outlier removal; returns the kept points. Too few points for the filter -> unchanged."""
-    if method == "none" or len(points) < max(statistical_neighbors, radius_min_points, dbscan_min_points) + 1:
+def remove_outliers(points: np.ndarray, outliers: OutlierConfig) -> np.ndarray:
+    """Open3D outlier removal of (n,3) points (m) by ``outliers.method``; returns the kept points.
+
+    Too few points for the filter (no more than its largest neighbour count) -> unchanged.
+    """
+    method = outliers.method
+    if method == "none" or len(points) < max(outliers.statistical_neighbors, outliers.radius_min_points,
+                                             outliers.dbscan_min_points) + 1:
         return points
     import open3d as o3d
 
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, float)))
     if method == "statistical":
-        _, idx = pc.remove_statistical_outlier(nb_neighbors=statistical_neighbors, std_ratio=statistical_std_ratio)
+        _, idx = pc.remove_statistical_outlier(nb_neighbors=outliers.statistical_neighbors,
+                                               std_ratio=outliers.statistical_std_ratio)
         keep = np.asarray(idx, int)
     elif method == "radius":
-        _, idx = pc.remove_radius_outlier(nb_points=radius_min_points, radius=radius_radius)
+        _, idx = pc.remove_radius_outlier(nb_points=outliers.radius_min_points, radius=outliers.radius_radius)
         keep = np.asarray(idx, int)
     elif method == "dbscan":
-        labels = np.asarray(pc.cluster_dbscan(eps=dbscan_eps, min_points=dbscan_min_points, print_progress=False))
+        labels = np.asarray(pc.cluster_dbscan(eps=outliers.dbscan_eps, min_points=outliers.dbscan_min_points,
+                                              print_progress=False))
         if (labels >= 0).sum() == 0:
             return points
         best = np.bincount(labels[labels >= 0]).argmax()
         keep = np.flatnonzero(labels == best)
     else:
-        raise ValueError(f"outlier_filter '{method}' unknown")
+        raise ValueError(f"outliers.method '{method}' unknown")
     return points[keep] if len(keep) >= 3 else points
 
 
 def ego_consistent(op: ObjectPoints, t: int, r: int, cam_to_ref: np.ndarray, threshold: float, min_common: int,
-                   rel: float = 0.0):
+                   rel: float):
     """The ego-motion transform camera t -> camera r if the object's tracked points agree with it.
 
     A static object moves with the ego-motion alone; where its correspondences (t, r) fit
@@ -142,18 +149,22 @@ def ego_consistent(op: ObjectPoints, t: int, r: int, cam_to_ref: np.ndarray, thr
 
 
 def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: list[int],
-                frame_points: dict[int, np.ndarray], cfg, seed: int = 0,
-                cam_to_ref: np.ndarray | None = None) -> FusedObject:
-    """Steps 1-4 of the module docstring for one track. ``cfg`` is a PlotConfig.
+                frame_points: dict[int, np.ndarray], fusion: FusionConfig, outliers: OutlierConfig, *,
+                with_scale: bool, seed: int, cam_to_ref: np.ndarray | None = None) -> FusedObject:
+    """Steps 1-4 of the module docstring for one track.
 
-    With ``cam_to_ref`` and ``cfg.static_ego_registration``, a frame whose object points agree with
-    the ego-motion (see ``ego_consistent``) uses the ego-motion transform instead of Eq. 6's.
+    ``observations`` (window index -> mask index), ``frames_span`` the window indices from the
+    first to the last observation, ``frame_points[t]`` (n,3) the lifted mask points of observed
+    frame t (camera t, m). ``with_scale``: Sim(3) registrations. ``seed``: RANSAC's (per pair,
+    derived from it). With ``cam_to_ref`` (T,4,4) and ``fusion.static_ego_registration``, a frame
+    whose object points agree with the ego-motion (see ``ego_consistent``) uses the ego-motion
+    transform instead of Eq. 6's.
     """
     obs_frames = sorted(observations)
-    if not cfg.fusion:
+    if not fusion.enabled:
         # no fusion: no registrations, each observed frame keeps its own cloud
-        return FusedObject(obs_frames[0], np.zeros((0, 3)), {}, frame_points, {}, ["no_fusion"])
-    n_c = min(cfg.fusion_ref_candidates, len(obs_frames))
+        return FusedObject(obs_frames[0], np.zeros((0, 3)), {}, frame_points, {}, [BoxFlag.NO_FUSION])
+    n_c = min(fusion.ref_candidates, len(obs_frames))
     cand = sorted({obs_frames[int(round(i))] for i in np.linspace(0, len(obs_frames) - 1, n_c)})
     # prefer frames with many lifted points (a near, unoccluded view) as candidates too
     richest = max(obs_frames, key=lambda t: len(frame_points.get(t, ())))
@@ -162,7 +173,7 @@ def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: lis
     # each (t, r) pair is registered once: the final pass over the whole span reuses the probes
     # of the chosen reference (same seed per pair: the result of recomputing it, up to rounding)
     pair_cache: dict[tuple[int, int], tuple[object | None, float]] = {}
-    failed_cost = 2 * cfg.object_ransac_threshold
+    failed_cost = 2 * fusion.object_ransac_threshold
 
     def registrations(r: int, frames: list[int]):
         """Registrations t -> r of ``frames`` (failed ones left out) and their mean cost (m)."""
@@ -170,17 +181,17 @@ def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: lis
         for t in frames:
             if (t, r) in pair_cache:
                 continue
-            if cam_to_ref is not None and cfg.static_ego_registration and t != r:
-                ego = ego_consistent(op, t, r, cam_to_ref, cfg.object_ransac_threshold, cfg.object_min_common,
-                                     cfg.ego_relative_gate)
+            if cam_to_ref is not None and fusion.static_ego_registration and t != r:
+                ego = ego_consistent(op, t, r, cam_to_ref, fusion.object_ransac_threshold, fusion.object_min_common,
+                                     fusion.ego_relative_gate)
                 if ego is not None:
                     pair_cache[(t, r)] = (_Fixed(ego[0], ego[1]), float(ego[1]))
                     continue
             todo.append(t)
         found = register_object_pairs(op, [(t, r) for t in todo], [seed + 31 * t + r for t in todo],
-                                      with_scale=cfg.with_scale, threshold=cfg.object_ransac_threshold,
-                                      iterations=cfg.object_ransac_iterations, min_common=cfg.object_min_common,
-                                      yaw_only=cfg.object_yaw_only)
+                                      with_scale=with_scale, threshold=fusion.object_ransac_threshold,
+                                      iterations=fusion.object_ransac_iterations,
+                                      min_common=fusion.object_min_common, yaw_only=fusion.object_yaw_only)
         for t, reg in zip(todo, found):
             pair_cache[(t, r)] = (reg, float(reg.rmse)) if reg.ok else (None, failed_cost)
         regs, cost = {}, 0.0
@@ -206,14 +217,11 @@ def fuse_object(op: ObjectPoints, observations: dict[int, int], frames_span: lis
         regs, _ = registrations(best[1], frames_span)
         best = (best[0], best[1], regs)
     if best is None:
-        return FusedObject(obs_frames[0], np.zeros((0, 3)), {}, frame_points, {}, ["no_points"])
+        return FusedObject(obs_frames[0], np.zeros((0, 3)), {}, frame_points, {}, [BoxFlag.NO_POINTS])
     _, r, regs = best
     to_ref = {t: reg.matrix() for t, reg in regs.items()}
     parts = [G.transform(to_ref[t], frame_points[t]) for t in obs_frames if t in to_ref and len(frame_points.get(t, ()))]
     pts = np.concatenate(parts, 0) if parts else np.zeros((0, 3))
-    pts = remove_outliers(pts, cfg.outlier_filter, statistical_neighbors=cfg.statistical_neighbors,
-                          statistical_std_ratio=cfg.statistical_std_ratio, radius_radius=cfg.radius_radius,
-                          radius_min_points=cfg.radius_min_points, dbscan_eps=cfg.dbscan_eps,
-                          dbscan_min_points=cfg.dbscan_min_points)
-    flags = [] if len(regs) == len(frames_span) else ["partial_registration"]
+    pts = remove_outliers(pts, outliers)
+    flags = [] if len(regs) == len(frames_span) else [BoxFlag.PARTIAL_REGISTRATION]
     return FusedObject(r, pts, to_ref, frame_points, {t: float(reg.rmse) for t, reg in regs.items()}, flags)

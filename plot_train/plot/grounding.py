@@ -5,13 +5,13 @@ its boundary); background queries are sampled outside all object masks (and a ma
 frames. One tracker call tracks them all over the window.
 
 Tracked masks. A tracked mask M_k^{s<-t} is the convex hull of the query points of M_k^t that are
-visible at frame s (at least ``min_tracked_points``), rasterised with OpenCV. The hull, not a
+visible at frame s (at least ``memory.min_tracked_points``), rasterised with OpenCV. The hull, not a
 dilation of the points: a few dozen points sampled inside a car cover its silhouette's hull well,
 and the hull needs no kernel size tuned to the point density. IoU against predicted masks is
 computed exactly, pixel for pixel, inside the union of the two boxes (cheap: crops only).
 
 Matching (Eq. 2) is the Hungarian algorithm (scipy ``linear_sum_assignment``) on the IoU matrix;
-pairs under ``hungarian_iou`` (appendix: 0.4) are rejected after the assignment.
+pairs under ``memory.hungarian_iou`` (appendix: 0.4) are rejected after the assignment.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plot_train.perception.protocols import Instances, Tracks
+from plot_train.plot.config import GroundingConfig
 
 
 @dataclass
@@ -99,9 +100,8 @@ def sample_background(instances: Instances, n: int, margin: int, rng: np.random.
     return np.stack([u[pick], v[pick]], 1).astype(np.float32)
 
 
-def build_queries(instances: Sequence[Instances], shape: tuple[int, int], *, object_points: int,
-                  object_mask_erode: int, background_points: int, background_query_every: int,
-                  background_margin: int, seed: int, background_exclude_boxes: bool = True):
+def build_queries(instances: Sequence[Instances], shape: tuple[int, int], grounding: GroundingConfig, *,
+                  seed: int):
     """Queries (N,3) (t, x, y) for all masks and the background, plus who seeded each.
 
     Returns (queries, object_queries dict (t,k) -> indices, background indices).
@@ -113,15 +113,16 @@ def build_queries(instances: Sequence[Instances], shape: tuple[int, int], *, obj
     n = 0
     for t, inst in enumerate(instances):
         for k in range(len(inst)):
-            xy = sample_in_mask(inst.masks[k], object_points, rng, object_mask_erode)
+            xy = sample_in_mask(inst.masks[k], grounding.object_points, rng, grounding.object_mask_erode)
             chunks.append(np.column_stack([np.full(len(xy), t, np.float32), xy]))
             obj[(t, k)] = np.arange(n, n + len(xy))
             n += len(xy)
-    bg_frames = sorted(set(range(0, T, max(1, background_query_every))))
-    per = int(np.ceil(background_points / max(1, len(bg_frames))))
+    bg_frames = sorted(set(range(0, T, max(1, grounding.background_query_every))))
+    per = int(np.ceil(grounding.background_points / max(1, len(bg_frames))))
     bg = []
     for t in bg_frames:
-        xy = sample_background(instances[t], per, background_margin, rng, shape, background_exclude_boxes)
+        xy = sample_background(instances[t], per, grounding.background_margin, rng, shape,
+                               grounding.background_exclude_boxes)
         chunks.append(np.column_stack([np.full(len(xy), t, np.float32), xy]))
         bg.append(np.arange(n, n + len(xy)))
         n += len(xy)
@@ -130,17 +131,14 @@ def build_queries(instances: Sequence[Instances], shape: tuple[int, int], *, obj
     return queries, obj, background
 
 
-def ground_window(frames, instances: Sequence[Instances], tracker, *, object_points: int = 48,
-                  object_mask_erode: int = 1, background_points: int = 600,
-                  background_query_every: int = 5, background_margin: int = 8, seed: int = 0,
-                  background_exclude_boxes: bool = True) -> Grounding:
-    """Sample queries for all predicted masks and the background and track them (one tracker call)."""
+def ground_window(frames, instances: Sequence[Instances], tracker, grounding: GroundingConfig, *,
+                  seed: int) -> Grounding:
+    """Sample queries for all predicted masks and the background and track them (one tracker call).
+
+    ``seed`` drives the query sampling (the same seed, the same queries).
+    """
     shape = (frames[0].height, frames[0].width)
-    queries, obj, bg = build_queries(instances, shape, object_points=object_points,
-                                     object_mask_erode=object_mask_erode, background_points=background_points,
-                                     background_query_every=background_query_every,
-                                     background_margin=background_margin, seed=seed,
-                                     background_exclude_boxes=background_exclude_boxes)
+    queries, obj, bg = build_queries(instances, shape, grounding, seed=seed)
     T = len(frames)
     if len(queries) == 0:
         tracks = Tracks(np.zeros((T, 0, 2), np.float32), np.zeros((T, 0), bool), queries)

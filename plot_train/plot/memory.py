@@ -1,27 +1,27 @@
 """Global Object Memory (PLOT Sec. 3.3): frame-level detections -> consistent object tracks.
 
-One forward pass over the window, then clean-up checks. Each check has a switch in PlotConfig
-(``gom_*``) for the ablation.
+One forward pass over the window, then clean-up checks. Each check has a switch in the config's
+``memory`` section (flat keys ``gom_*``) for the ablation; the names below are that section's fields.
 
 Forward pass, frame s = 0..T-1:
     1. every candidate entry draws its tracked mask at s: the convex hull of the visible tracked
        points seeded by its three observations nearest in time (grounding.hull_mask_iou);
     2. Hungarian matching (Eq. 2) of entries vs predicted masks at s, IoU >= ``hungarian_iou``;
     3. an unmatched detection opens a new entry only if its score > ``tau``;
-    4. an entry unmatched for ``max_missed`` consecutive frames has *left*. With ``gom_relink`` a
+    4. an entry unmatched for ``max_missed`` consecutive frames has *left*. With ``relink`` a
        left entry stays a candidate: it is revived when a detection matches its tracked mask (its
        points were tracked through the occlusion) or, failing that, when an unmatched detection's
        3D centre lies within ``relink_distance`` of the entry's predicted world position
        (constant-velocity extrapolation of its last two world centres).
 Clean-up after the pass:
-    * ``gom_merge_duplicates``: two entries are one object when the tracked mask of one overlaps
+    * ``merge_duplicates``: two entries are one object when the tracked mask of one overlaps
       the predicted masks of the other (IoU >= ``merge_iou``) in at least ``merge_min_fraction``
       of the frames where both can be compared; the later entry is merged into the earlier (a frame
       seen by both keeps the higher-scoring detection).
-    * ``gom_discard_incoherent``: an entry whose detections' depth jumps by more than
+    * ``discard_incoherent``: an entry whose detections' depth jumps by more than
       ``incoherent_depth_jump`` (relative) in over 30 % of its steps is not one object: discarded.
     * tracklets spanning fewer than min(``min_track_length``, T) frames are dropped.
-    * ``gom_class_vote``: class = score-weighted vote over the track (else the first detection's).
+    * ``class_vote``: class = score-weighted vote over the track (else the first detection's).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plot_train.perception.protocols import Instances
+from plot_train.plot.config import MemoryConfig
 from plot_train.plot.grounding import Grounding, hull_mask_iou, hungarian, mask_boxes
 
 
@@ -105,102 +106,122 @@ def _tracked_points(g: Grounding, obs: dict[int, int], s: int, last: int = 3) ->
     return np.concatenate(pts, 0) if pts else np.zeros((0, 2), np.float32)
 
 
-def run_memory(instances: Sequence[Instances], grounding: Grounding, centres: list[np.ndarray], *,
-               hungarian_iou: float = 0.4, tau: float = 0.5, max_missed: int = 4, min_track_length: int = 5,
-               min_tracked_points: int = 3, gom_class_vote: bool = True, gom_merge_duplicates: bool = True,
-               gom_relink: bool = True, gom_discard_incoherent: bool = True, merge_iou: float = 0.5,
-               merge_min_fraction: float = 0.5, relink_distance: float = 2.0,
-               incoherent_depth_jump: float = 0.35) -> MemoryResult:
-    """Associate detections of a window into object tracks (see module docstring)."""
-    T = len(instances)
+def run_memory(instances: Sequence[Instances], grounding: Grounding, centres: list[np.ndarray],
+               memory: MemoryConfig) -> MemoryResult:
+    """Associate detections of a window into object tracks (see module docstring).
+
+    ``centres[t]`` (n_t, 3): each detection's 3D centre in the reference camera (m; NaN without
+    depth), from ``detection_centres``.
+    """
     boxes = [mask_boxes(inst.masks) for inst in instances]
     entries: list[_Entry] = []
     stats = {"new": 0, "left": 0, "relinked": 0, "merged": 0, "incoherent": 0, "short": 0,
              "low_score_ignored": 0}
     log: list[str] = []
-    for s in range(T):
-        inst = instances[s]
-        cands = [e for e in entries if (not e.left) or gom_relink]
-        iou = np.zeros((len(cands), len(inst)))
-        for i, e in enumerate(cands):
-            pts = _tracked_points(grounding, e.obs, s)
-            if len(pts) < max(3, min_tracked_points):
-                continue
-            for k in range(len(inst)):
-                iou[i, k] = hull_mask_iou(pts, inst.masks[k], boxes[s][k])
-        pairs = hungarian(iou, hungarian_iou)
-        matched_e = {i for i, _ in pairs}
-        matched_k = {k for _, k in pairs}
-        for i, k in pairs:
-            e = cands[i]
-            if e.left:
-                stats["relinked"] += 1
-                e.left = False
-            e.obs[s] = k
-            e.missed = 0
+    for s in range(len(instances)):
+        _forward_step(s, entries, instances, grounding, centres, boxes, memory, stats)
+    if memory.merge_duplicates:
+        entries = _merge(entries, instances, grounding, boxes, memory.merge_iou, memory.merge_min_fraction, stats)
+    kept = _clean_up(entries, len(instances), memory, stats, log)
+    tracks = [_to_track(new_id, e, instances, memory.class_vote) for new_id, e in enumerate(kept)]
+    return MemoryResult(tracks, stats, log)
+
+
+def _forward_step(s: int, entries: list[_Entry], instances: Sequence[Instances], grounding: Grounding,
+                  centres: list[np.ndarray], boxes: list[np.ndarray], memory: MemoryConfig,
+                  stats: dict[str, int]) -> None:
+    """Steps 1-4 of the forward pass at frame s (module docstring); updates ``entries`` and ``stats``."""
+    inst = instances[s]
+    cands = [e for e in entries if (not e.left) or memory.relink]
+    iou = np.zeros((len(cands), len(inst)))
+    for i, e in enumerate(cands):
+        pts = _tracked_points(grounding, e.obs, s)
+        if len(pts) < max(3, memory.min_tracked_points):
+            continue
+        for k in range(len(inst)):
+            iou[i, k] = hull_mask_iou(pts, inst.masks[k], boxes[s][k])
+    pairs = hungarian(iou, memory.hungarian_iou)
+    matched_e = {i for i, _ in pairs}
+    matched_k = {k for _, k in pairs}
+    for i, k in pairs:
+        e = cands[i]
+        if e.left:
+            stats["relinked"] += 1
+            e.left = False
+        e.obs[s] = k
+        e.missed = 0
+        if np.isfinite(centres[s][k]).all():
+            e.world[s] = centres[s][k]
+    unmatched = [k for k in range(len(inst)) if k not in matched_k]
+    if memory.relink and unmatched:
+        _relink_by_position(s, cands, matched_e, unmatched, centres[s], memory.relink_distance, stats)
+    for i, e in enumerate(cands):
+        if i in matched_e:
+            continue
+        e.missed += 1
+        if not e.left and e.missed >= memory.max_missed:
+            e.left = True
+            stats["left"] += 1
+    for k in unmatched:
+        if float(inst.scores[k]) > memory.tau:
+            e = _Entry(id=len(entries), obs={s: k})
             if np.isfinite(centres[s][k]).all():
                 e.world[s] = centres[s][k]
-        # relink by 3D position: left entries vs unmatched detections
-        unmatched = [k for k in range(len(inst)) if k not in matched_k]
-        if gom_relink and unmatched:
-            left = [e for i, e in enumerate(cands) if e.left and i not in matched_e and e.world]
-            for e in left:
-                pred = _predict_world(e, s)
-                best, best_d = None, relink_distance
-                for k in unmatched:
-                    c = centres[s][k]
-                    if np.isfinite(c).all() and np.linalg.norm(c - pred) < best_d:
-                        best, best_d = k, float(np.linalg.norm(c - pred))
-                if best is not None:
-                    e.left, e.missed = False, 0
-                    e.obs[s] = best
-                    e.world[s] = centres[s][best]
-                    unmatched.remove(best)
-                    matched_e.add(cands.index(e))
-                    stats["relinked"] += 1
-        for i, e in enumerate(cands):
-            if i in matched_e:
-                continue
-            e.missed += 1
-            if not e.left and e.missed >= max_missed:
-                e.left = True
-                stats["left"] += 1
-        for k in unmatched:
-            if float(inst.scores[k]) > tau:
-                e = _Entry(id=len(entries), obs={s: k})
-                if np.isfinite(centres[s][k]).all():
-                    e.world[s] = centres[s][k]
-                entries.append(e)
-                stats["new"] += 1
-            else:
-                stats["low_score_ignored"] += 1
+            entries.append(e)
+            stats["new"] += 1
+        else:
+            stats["low_score_ignored"] += 1
 
-    if gom_merge_duplicates:
-        entries = _merge(entries, instances, grounding, boxes, merge_iou, merge_min_fraction, stats)
+
+def _relink_by_position(s: int, cands: list[_Entry], matched_e: set[int], unmatched: list[int],
+                        centres_s: np.ndarray, relink_distance: float, stats: dict[str, int]) -> None:
+    """Left entries vs unmatched detections at frame s by 3D position; updates the arguments in place."""
+    left = [e for i, e in enumerate(cands) if e.left and i not in matched_e and e.world]
+    for e in left:
+        pred = _predict_world(e, s)
+        best, best_d = None, relink_distance
+        for k in unmatched:
+            c = centres_s[k]
+            if np.isfinite(c).all() and np.linalg.norm(c - pred) < best_d:
+                best, best_d = k, float(np.linalg.norm(c - pred))
+        if best is not None:
+            e.left, e.missed = False, 0
+            e.obs[s] = best
+            e.world[s] = centres_s[best]
+            unmatched.remove(best)
+            matched_e.add(cands.index(e))
+            stats["relinked"] += 1
+
+
+def _clean_up(entries: list[_Entry], T: int, memory: MemoryConfig, stats: dict[str, int],
+              log: list[str]) -> list[_Entry]:
+    """The entries that span min(``min_track_length``, T) frames and, if checked, are coherent."""
     kept: list[_Entry] = []
-    need = min(min_track_length, T)
+    need = min(memory.min_track_length, T)
     for e in entries:
         span = max(e.obs) - min(e.obs) + 1
         if span < need:
             stats["short"] += 1
             continue
-        if gom_discard_incoherent and _incoherent(e, incoherent_depth_jump):
+        if memory.discard_incoherent and _incoherent(e, memory.incoherent_depth_jump):
             stats["incoherent"] += 1
             log.append(f"memory: entry {e.id} discarded: its detections' depth jumps (not one object)")
             continue
         kept.append(e)
-    tracks = []
-    for new_id, e in enumerate(kept):
-        votes: dict[str, float] = {}
-        scores = []
-        for t, k in e.obs.items():
-            c = instances[t].classes[k]
-            sc = float(instances[t].scores[k])
-            votes[c] = votes.get(c, 0.0) + max(sc, 1e-3)
-            scores.append(sc)
-        cls = max(votes, key=votes.get) if gom_class_vote else instances[min(e.obs)].classes[e.obs[min(e.obs)]]
-        tracks.append(ObjectTrack(new_id, cls, dict(sorted(e.obs.items())), float(np.mean(scores))))
-    return MemoryResult(tracks, stats, log)
+    return kept
+
+
+def _to_track(track_id: int, e: _Entry, instances: Sequence[Instances], class_vote: bool) -> ObjectTrack:
+    """An entry as an ObjectTrack: class by score-weighted vote (or the first detection's), mean score."""
+    votes: dict[str, float] = {}
+    scores = []
+    for t, k in e.obs.items():
+        c = instances[t].classes[k]
+        sc = float(instances[t].scores[k])
+        votes[c] = votes.get(c, 0.0) + max(sc, 1e-3)
+        scores.append(sc)
+    cls = max(votes, key=votes.get) if class_vote else instances[min(e.obs)].classes[e.obs[min(e.obs)]]
+    return ObjectTrack(track_id, cls, dict(sorted(e.obs.items())), float(np.mean(scores)))
 
 
 def _predict_world(e: _Entry, s: int) -> np.ndarray:

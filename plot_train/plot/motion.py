@@ -6,20 +6,21 @@ registration ``t -> r`` maps the object's points in camera t onto the same point
 (it contains ego-motion and object motion). ``ry`` is KITTI's yaw about +y (ry = 0 along +x); a
 heading direction (dx, dz) has ry = -atan2(dz, dx).
 
-Yaw:
+Yaw (``moving_displacement`` and the other switches named here are fields of the config's ``motion``
+section):
     moving objects (world displacement > ``moving_displacement``): from the direction of the world
     trajectory, fitted locally over +-``yaw_smoothing_frames`` frames (least-squares line through
     the world centres, oriented by time), then into each camera by Eq. 7:
     theta_t = Phi^-1(R_c^t^T Phi(theta_world)).
     static objects: PCA major axis of the fused cloud (``_geom.pca_yaw``), in the object's reference
     camera, taken to the world and back to each frame by Eq. 7. PCA gives an axis, not a heading:
-    with ``resolve_static_flip`` the heading is chosen to point along the mean heading of moving
-    objects of the same class whose axis is within 30 deg, else along the ego camera's travel (or
-    its +z axis when it stands still). Parked cars facing the other way keep a 180 deg error: the
-    IoU-based AP is blind to it, AOS is not. With ``static_shape_cue`` (off by default, a project
-    addition the paper does not have) a car's own shape decides first, where it is clear
-    (``car_rear_score``): the roof sits behind the box centre and the rear end stands taller than
-    the hood, so the end the cloud rises at is the back.
+    with ``resolve_static_flip`` the heading is chosen to point along the heading (median over its
+    frames) of the first moving object of the same class whose axis is within 30 deg, else along the
+    ego camera's travel (or its +z axis when it stands still). Parked cars facing the other way keep
+    a 180 deg error: the IoU-based AP is blind to it, AOS is not. With ``static_shape_cue`` (off by
+    default, a project addition the paper does not have) a car's own shape decides first, where it
+    is clear (``car_rear_score``): the roof sits behind the box centre and the rear end stands
+    taller than the hood, so the end the cloud rises at is the back.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def object_points(track_query_idx: np.ndarray, xy: np.ndarray, vis: np.ndarray, 
 
 
 def register_object_pairs(op: ObjectPoints, pairs: list[tuple[int, int]], seeds: list[int], *, with_scale: bool,
-                          threshold: float, iterations: int, min_common: int, yaw_only: bool = False) -> list:
+                          threshold: float, iterations: int, min_common: int, yaw_only: bool) -> list:
     """Eq. 6: registrations of one object's tracked points from camera t to camera r, per pair.
 
     The identity for t == r; a failed (ok=False) identity where the two frames share fewer than
@@ -217,7 +218,7 @@ def car_rear_score(points: np.ndarray, ry: float) -> float:
     A profile whose range is under ``MIN_PROFILE_CONTRAST`` of the height (a box, a flat or smeared
     cloud), a too sparse cloud and non-finite input score 0 (non-finite points are dropped first);
     a symmetric cloud about 0. Use it with a margin
-    (``PlotConfig.shape_cue_margin``).
+    (``PlotConfig.motion.shape_cue_margin``).
     """
     pts = np.asarray(points, float)
     if pts.ndim != 2 or pts.shape[1] != 3 or not np.isfinite(ry):

@@ -1,15 +1,18 @@
 """The PLOT labeler: one window of video in, temporally consistent KITTI boxes out.
 
 ``label_window(window, perception, config)`` runs perception (segmenter, depth, tracker) and then
-the geometry stages, each a function of plain data:
+the geometry stages, each a function of plain data taking its own section of the config:
 
     grounding (Sec. 3.1) -> camera motion (Eq. 4) -> Global Object Memory (Sec. 3.3)
-      -> per object: registration (Eq. 6), shape fusion (Eq. 8), motion state and yaw (Eq. 5-7)
+      -> per object: registration (Eq. 6) and shape fusion (Eq. 8)   -> TrackRecord
+      -> motion state and yaw (Eq. 5-7)                              -> TrackRecord.moving, .yaws
       -> box fitting -> WindowLabels
 
 ``label_from_perception`` runs the geometry stages alone on precomputed perception (benchmarks,
 caches). ``single_frame_baseline`` is the one-frame, no-memory, no-fusion reference (a PCA box on
 one frame's pseudo-LiDAR, as OVM3D-Det without its LLM priors) through the same functions.
+``window_link`` registers the last frame of a window to the first of the next (for chaining the
+poses of consecutive windows).
 
 Bad input never raises: an empty window, a window without detections, all-invalid depth, a static
 camera, a one-frame window or an object with three points each give a defined result (no boxes or
@@ -18,7 +21,10 @@ a flagged box) and a line in ``WindowLabels.log``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,11 +34,12 @@ from plot_train.data.kitti.objects import KittiObject
 from plot_train.perception.protocols import Instances, Perception
 from plot_train.plot import _geom as G
 from plot_train.plot.boxes import fit_track_boxes, to_kitti
-from plot_train.plot.camera_motion import estimate_camera_motion
-from plot_train.plot.config import PlotConfig
-from plot_train.plot.fusion import fuse_object, lift_mask, remove_outliers
+from plot_train.plot.camera_motion import CameraMotion, estimate_camera_motion
+from plot_train.plot.config import CameraConfig, FusionConfig, MotionConfig, PlotConfig
+from plot_train.plot.flags import BoxFlag, MotionState
+from plot_train.plot.fusion import FusedObject, fuse_object, lift_mask, remove_outliers
 from plot_train.plot.grounding import Grounding, ground_window
-from plot_train.plot.memory import detection_centres, run_memory
+from plot_train.plot.memory import ObjectTrack, detection_centres, run_memory
 from plot_train.plot.motion import (
     car_rear_score,
     ego_heading,
@@ -85,8 +92,8 @@ class WindowLabels:
     frame_ids: list[int]
     objects: list[list[KittiObject]]
     track_ids: list[list[int]]
-    motion: list[list[str]]
-    flags: list[list[list[str]]]
+    motion: list[list[MotionState]]
+    flags: list[list[list[str]]]  # BoxFlag members and ``mask:<source>`` strings
     cam_to_ref: np.ndarray
     tracks: list[TrackSummary] = field(default_factory=list)
     clouds: dict[int, tuple[int, np.ndarray]] | None = None
@@ -102,6 +109,56 @@ class WindowLabels:
 
     def scores(self, t: int) -> list[float]:
         return [float(o.score) for o in self.objects[t]]
+
+    def add_box(self, t: int, obj: KittiObject, track_id: int, motion: MotionState, flags: list[str]) -> None:
+        """Append one box to frame t (keeps the length rule)."""
+        self.objects[t].append(obj)
+        self.track_ids[t].append(track_id)
+        self.motion[t].append(motion)
+        self.flags[t].append(flags)
+
+
+@dataclass
+class TrackRecord:
+    """One memory track carried from fusion through the yaw stage to its boxes.
+
+    Frames are window indices. ``clouds[t]`` (n,3): the track's points in camera t (the fused cloud
+    re-projected, or frame t's own lifted points without fusion), non-empty ones only;
+    ``ref_cloud`` (n,3) the track's cloud in camera ``ref``; ``world[t]`` (3,) the median of
+    ``clouds[t]`` in the reference camera (frame 0); ``displacement`` (m, ground plane) between the
+    first and last world positions. ``moving`` and ``yaws[t]`` (KITTI ry in camera t, radians) are
+    set by the yaw stage (``assign_yaws``).
+    """
+
+    track: ObjectTrack
+    fused: FusedObject
+    clouds: dict[int, np.ndarray]
+    ref: int
+    ref_cloud: np.ndarray
+    world: dict[int, np.ndarray]
+    displacement: float
+    moving: bool = False
+    yaws: dict[int, float] = field(default_factory=dict)
+
+
+class _StageClock:
+    """Seconds per named stage, in the order the stages ran (``WindowLabels.stats['seconds_<stage>']``)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, stage: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[stage] = time.perf_counter() - t0
+
+    def stats(self) -> dict[str, float]:
+        return {f"seconds_{k}": v for k, v in self.seconds.items()}
+
+
 
 
 # ---------------------------------------------------------------------------------- perception
@@ -122,11 +179,7 @@ def run_perception(window: Window, perception: Perception, config: PlotConfig) -
         if d.shape != (h, w):
             raise ValueError(f"depth '{perception.depth.name}' returned {d.shape} for a {h}x{w} frame {f.key}")
         depths[t] = np.where(np.isfinite(d) & (d > 0), d, 0.0)
-    g = ground_window(frames, instances, perception.tracker, object_points=config.object_points,
-                      object_mask_erode=config.object_mask_erode, background_points=config.background_points,
-                      background_query_every=config.background_query_every,
-                      background_margin=config.background_margin, seed=config.seed,
-                      background_exclude_boxes=config.background_exclude_boxes)
+    g = ground_window(frames, instances, perception.tracker, config.grounding, seed=config.seed)
     return WindowPerception(instances, depths, g)
 
 
@@ -139,6 +192,7 @@ def depths_for_tracks(depths: np.ndarray) -> np.ndarray:
     return depths
 
 
+# ---------------------------------------------------------------------------------- the window
 def label_window(window: Window, perception: Perception, config: PlotConfig | None = None, *,
                  return_clouds: bool = False) -> WindowLabels:
     """Label one window (see module docstring). Never raises on bad input (the reason is logged)."""
@@ -155,179 +209,200 @@ def label_window(window: Window, perception: Perception, config: PlotConfig | No
 
 def label_from_perception(window: Window, wp: WindowPerception, config: PlotConfig, *,
                           return_clouds: bool = False) -> WindowLabels:
-    """The geometry stages on precomputed perception."""
-    frames = window.frames
-    T = len(frames)
-    ids = [f.key[1] for f in frames]
-    if T == 0:
+    """The geometry stages on precomputed perception (module docstring), timed stage by stage."""
+    ids = [f.key[1] for f in window.frames]
+    if not ids:
         return WindowLabels.empty(window.sequence, [], "empty window: nothing to label")
-    timings: dict[str, float] = {}
-    tick = time.perf_counter()
-    K = np.asarray(frames[0].K, float)
-    h, w = frames[0].height, frames[0].width
-    out = WindowLabels.empty(window.sequence, ids, f"window {window.sequence}:{ids[0]}-{ids[-1]} ({T} frames)")
-    log = out.log
-    n_det = sum(len(i) for i in wp.instances)
-    if n_det == 0:
+    out = WindowLabels.empty(window.sequence, ids, f"window {window.sequence}:{ids[0]}-{ids[-1]} ({len(ids)} frames)")
+    if not _usable(wp, len(ids), out.log):
+        return out
+    K = np.asarray(window.frames[0].K, float)
+    clock = _StageClock()
+    with clock("camera_motion"):
+        track_depths = depths_for_tracks(wp.depths)
+        if track_depths is not wp.depths:
+            out.log.append("sparse depth: track points take the nearest depth within 4 px")
+        cm = background_camera_motion(wp.grounding, track_depths, K, config.camera, with_scale=config.with_scale,
+                                      seed=config.seed)
+        out.log.extend(cm.log)
+        out.cam_to_ref = cm.cam_to_ref
+        if len(ids) > 1 and np.linalg.norm(cm.cam_to_ref[-1][:3, 3]) < 0.05 and cm.ok.all():
+            out.log.append("static camera: ego-motion is the identity (object motion still estimated)")
+    if sum(len(i) for i in wp.instances) == 0:
+        out.stats.update(clock.stats())
+        return out
+    with clock("memory"):
+        centres = detection_centres(wp.instances, wp.depths, K, cm.cam_to_ref)
+        mem = run_memory(wp.instances, wp.grounding, centres, config.memory)
+        out.log.extend(mem.log)
+        out.stats.update({f"gom_{k}": float(v) for k, v in mem.stats.items()})
+    if not mem.tracks:
+        out.log.append("memory kept no object track (all too short, low-score or incoherent)")
+    with clock("fusion"):
+        records = fuse_tracks(mem.tracks, wp, track_depths, K, cm.cam_to_ref, config, out)
+    with clock("motion"):
+        assign_yaws(records, cm.cam_to_ref, config.motion, out.stats)
+    with clock("boxes"):
+        add_track_boxes(out, records, wp.instances, K, (window.frames[0].width, window.frames[0].height), config,
+                        return_clouds=return_clouds)
+    out.stats.update(clock.stats())
+    out.stats["seconds_geometry"] = float(sum(clock.seconds.values()))
+    return out
+
+
+def _usable(wp: WindowPerception, n_frames: int, log: list[str]) -> bool:
+    """Log what the window lacks (detections, valid depth, a second frame); False when nothing can be lifted."""
+    if sum(len(i) for i in wp.instances) == 0:
         log.append("no detections in the window: no boxes")
     if not (wp.depths > 0).any():
         log.append("depth is invalid everywhere: no 3D points, no boxes")
-        return out
-    if T == 1:
+        return False
+    if n_frames == 1:
         log.append("one-frame window: no camera motion, no temporal association (single-frame boxes)")
+    return True
 
-    # ---- sparse depth (LiDAR): tracks sample the nearest return within a few pixels
-    track_depths = depths_for_tracks(wp.depths)
-    if track_depths is not wp.depths:
-        log.append("sparse depth: track points take the nearest depth within 4 px")
 
-    # ---- camera motion (Eq. 4)
-    g = wp.grounding
-    bg = g.background
-    cm = estimate_camera_motion(g.tracks.tracks[:, bg], g.tracks.visibility[:, bg], track_depths, K,
-                                visibility_threshold=config.visibility_threshold,
-                                max_depth=config.background_max_depth, with_scale=config.with_scale,
-                                threshold=config.camera_ransac_threshold,
-                                iterations=config.camera_ransac_iterations, min_common=config.camera_min_common,
-                                seed=config.seed)
-    log.extend(cm.log)
-    out.cam_to_ref = cm.cam_to_ref
-    if T > 1 and np.linalg.norm(cm.cam_to_ref[-1][:3, 3]) < 0.05 and cm.ok.all():
-        log.append("static camera: ego-motion is the identity (object motion still estimated)")
-    timings["camera_motion"] = time.perf_counter() - tick
-    if n_det == 0:
-        out.stats.update({f"seconds_{k}": v for k, v in timings.items()})
-        return out
+def background_camera_motion(grounding: Grounding, track_depths: np.ndarray, K: np.ndarray, camera: CameraConfig,
+                             *, with_scale: bool, seed: int) -> CameraMotion:
+    """Eq. 4 on a grounding's background tracks lifted with ``track_depths`` (T,H,W) metres, K (3,3)."""
+    bg = grounding.background
+    return estimate_camera_motion(grounding.tracks.tracks[:, bg], grounding.tracks.visibility[:, bg], track_depths,
+                                  K, camera, with_scale=with_scale, seed=seed)
 
-    # ---- Global Object Memory (Sec. 3.3)
-    tick = time.perf_counter()
-    centres = detection_centres(wp.instances, wp.depths, K, cm.cam_to_ref)
-    mem = run_memory(wp.instances, g, centres, hungarian_iou=config.hungarian_iou, tau=config.tau,
-                     max_missed=config.max_missed, min_track_length=config.min_track_length,
-                     min_tracked_points=config.min_tracked_points, gom_class_vote=config.gom_class_vote,
-                     gom_merge_duplicates=config.gom_merge_duplicates, gom_relink=config.gom_relink,
-                     gom_discard_incoherent=config.gom_discard_incoherent, merge_iou=config.merge_iou,
-                     merge_min_fraction=config.merge_min_fraction, relink_distance=config.relink_distance,
-                     incoherent_depth_jump=config.incoherent_depth_jump)
-    log.extend(mem.log)
-    out.stats.update({f"gom_{k}": float(v) for k, v in mem.stats.items()})
-    timings["memory"] = time.perf_counter() - tick
-    if not mem.tracks:
-        log.append("memory kept no object track (all too short, low-score or incoherent)")
 
-    # ---- per object: registration + fusion (Eq. 6, 8)
-    tick = time.perf_counter()
+def window_link(prev_last: Frame, first: Frame, perception: Perception, config: PlotConfig) -> np.ndarray | None:
+    """cam(``first``) -> cam(``prev_last``) (4,4, metres): the first frame of a window registered to the
+    last frame of the previous one, or None when the pair cannot be registered.
+
+    One 2-frame camera registration (Eq. 4) on the pair's own perception. Two overrides, both
+    because the pair is not a window: ``camera.visibility_threshold`` is 0.0 since the window rule
+    (a background track must be visible in that fraction of the window's frames) says nothing on
+    two frames: there it only repeats the mutual visibility that the registration of the pair
+    demands anyway, and would log a dropped threshold where too few tracks reach it; and
+    ``grounding.object_points`` is 1, since the pair's object tracks are never used (background
+    queries avoid the masks either way).
+    """
+    wp = run_perception(Window(first.key[0], [prev_last, first]), perception, config.replace(object_points=1))
+    pair_camera = dataclasses.replace(config.camera, visibility_threshold=0.0)
+    cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths), first.K, pair_camera,
+                                  with_scale=config.with_scale, seed=config.seed)
+    return cm.cam_to_ref[1] if cm.ok[1] else None
+
+
+# ---------------------------------------------------------------------------------- per object
+def fuse_tracks(tracks: Sequence[ObjectTrack], wp: WindowPerception, track_depths: np.ndarray, K: np.ndarray,
+                cam_to_ref: np.ndarray, config: PlotConfig, out: WindowLabels) -> list[TrackRecord]:
+    """Registration and fusion (Eq. 6, 8) of every track; tracks without points or with an incoherent
+    cloud are left out (logged in ``out``). One random generator, seeded by ``config.seed``, draws
+    the lifted mask points of all tracks in order."""
     rng = np.random.default_rng(config.seed)
-    per_track = []
-    for tr in mem.tracks:
-        span = list(range(min(tr.observations), max(tr.observations) + 1))
-        masks_at = {t: wp.instances[t].masks[k] for t, k in tr.observations.items()}
-        qidx = np.concatenate([g.object_queries.get((t, k), np.zeros(0, np.int64))
-                               for t, k in tr.observations.items()]).astype(np.int64)
-        op = object_points(qidx, g.tracks.tracks, g.tracks.visibility, track_depths, K, masks_at)
-        fpts = {t: lift_mask(m, wp.depths[t], K, erode=config.fusion_mask_erode,
-                             max_points=config.fusion_points_per_frame, depth_gate=config.depth_gate, rng=rng)
-                for t, m in masks_at.items()}
-        fused = fuse_object(op, tr.observations, span, fpts, config, seed=config.seed + 1000 * tr.track_id,
-                            cam_to_ref=cm.cam_to_ref)
-        if config.fusion:
-            clouds = {t: fused.points_in(t) for t in span if t in fused.to_ref}
-        else:
-            clouds = {t: remove_outliers(p, config.outlier_filter, statistical_neighbors=config.statistical_neighbors,
-                                         statistical_std_ratio=config.statistical_std_ratio,
-                                         radius_radius=config.radius_radius, radius_min_points=config.radius_min_points,
-                                         dbscan_eps=config.dbscan_eps, dbscan_min_points=config.dbscan_min_points)
-                      for t, p in fpts.items()}
-        clouds = {t: c for t, c in clouds.items() if len(c)}
+    records = []
+    for tr in tracks:
+        fused, clouds = _track_clouds(tr, wp, track_depths, K, cam_to_ref, config, rng)
         if not clouds:
-            log.append(f"track {tr.track_id} ({tr.cls}): no 3D points (depth invalid on its masks): no boxes")
+            out.log.append(f"track {tr.track_id} ({tr.cls}): no 3D points (depth invalid on its masks): no boxes")
             continue
-        ref_cloud = fused.points_ref if (config.fusion and len(fused.points_ref)) else \
-            clouds[max(clouds, key=lambda t: len(clouds[t]))]
-        ref = fused.ref if (config.fusion and len(fused.points_ref)) else max(clouds, key=lambda t: len(clouds[t]))
-        if config.gom_discard_incoherent and len(ref_cloud) >= config.min_box_points:
-            ext = np.percentile(ref_cloud, 98, 0) - np.percentile(ref_cloud, 2, 0)
-            if ext.max() > config.incoherent_max_size:
-                log.append(f"track {tr.track_id} ({tr.cls}): fused cloud {ext.max():.1f} m across > "
-                           f"{config.incoherent_max_size} m: incoherent, discarded")
-                out.stats["gom_incoherent_size"] = out.stats.get("gom_incoherent_size", 0) + 1
-                continue
-        world = {t: G.transform(cm.cam_to_ref[t], np.median(c, 0)[None])[0] for t, c in clouds.items()}
-        disp = robust_endpoint_displacement(world)
-        per_track.append((tr, fused, clouds, ref, ref_cloud, world, disp))
-    timings["fusion"] = time.perf_counter() - tick
+        if config.fusion.enabled and len(fused.points_ref):
+            ref, ref_cloud = fused.ref, fused.points_ref
+        else:
+            ref = max(clouds, key=lambda t: len(clouds[t]))
+            ref_cloud = clouds[ref]
+        if _incoherent_size(tr, ref_cloud, config, out):
+            continue
+        world = {t: G.transform(cam_to_ref[t], np.median(c, 0)[None])[0] for t, c in clouds.items()}
+        records.append(TrackRecord(tr, fused, clouds, ref, ref_cloud, world, robust_endpoint_displacement(world)))
+    return records
 
-    # ---- motion state and yaw (Eq. 5-7); moving objects first (their headings resolve static flips)
-    tick = time.perf_counter()
+
+def _track_clouds(tr: ObjectTrack, wp: WindowPerception, track_depths: np.ndarray, K: np.ndarray,
+                  cam_to_ref: np.ndarray, config: PlotConfig,
+                  rng: np.random.Generator) -> tuple[FusedObject, dict[int, np.ndarray]]:
+    """The fused object of one track and its non-empty cloud in each frame (camera t, m)."""
+    g = wp.grounding
+    span = list(range(min(tr.observations), max(tr.observations) + 1))
+    masks_at = {t: wp.instances[t].masks[k] for t, k in tr.observations.items()}
+    qidx = np.concatenate([g.object_queries.get((t, k), np.zeros(0, np.int64))
+                           for t, k in tr.observations.items()]).astype(np.int64)
+    op = object_points(qidx, g.tracks.tracks, g.tracks.visibility, track_depths, K, masks_at)
+    lifted = {t: _lift(m, wp.depths[t], K, config.fusion, rng) for t, m in masks_at.items()}
+    fused = fuse_object(op, tr.observations, span, lifted, config.fusion, config.outliers,
+                        with_scale=config.with_scale, seed=config.seed + 1000 * tr.track_id, cam_to_ref=cam_to_ref)
+    if config.fusion.enabled:
+        clouds = {t: fused.points_in(t) for t in span if t in fused.to_ref}
+    else:
+        clouds = {t: remove_outliers(p, config.outliers) for t, p in lifted.items()}
+    return fused, {t: c for t, c in clouds.items() if len(c)}
+
+
+def _lift(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, fusion: FusionConfig,
+          rng: np.random.Generator) -> np.ndarray:
+    """A mask's pixels lifted for fusion and box fitting (fusion.py's ``lift_mask`` with the section's values)."""
+    return lift_mask(mask, depth, K, erode=fusion.mask_erode, max_points=fusion.points_per_frame,
+                     depth_gate=fusion.depth_gate, rng=rng)
+
+
+def _incoherent_size(tr: ObjectTrack, ref_cloud: np.ndarray, config: PlotConfig, out: WindowLabels) -> bool:
+    """The memory's size check (``memory.discard_incoherent``): a cloud wider than ``incoherent_max_size``
+    is not one object. Clouds under ``boxes.min_box_points`` are not judged (their box is a prior)."""
+    memory = config.memory
+    if not memory.discard_incoherent or len(ref_cloud) < config.boxes.min_box_points:
+        return False
+    ext = np.percentile(ref_cloud, 98, 0) - np.percentile(ref_cloud, 2, 0)
+    if not ext.max() > memory.incoherent_max_size:
+        return False
+    out.log.append(f"track {tr.track_id} ({tr.cls}): fused cloud {ext.max():.1f} m across > "
+                   f"{memory.incoherent_max_size} m: incoherent, discarded")
+    out.stats["gom_incoherent_size"] = out.stats.get("gom_incoherent_size", 0) + 1
+    return True
+
+
+def assign_yaws(records: Sequence[TrackRecord], cam_to_ref: np.ndarray, motion: MotionConfig,
+                stats: dict[str, float]) -> None:
+    """Motion state and per-frame yaw of every record (Eq. 5-7), set on the records.
+
+    Moving objects first: their world headings resolve the 180 deg ambiguity of static objects of
+    the same class (motion.py's module docstring); ``stats`` counts static headings set by shape.
+    """
     moving_heads: dict[str, list[float]] = {}
-    yaws_all = {}
-    for tr, _fused, clouds, _ref, _ref_cloud, world, disp in per_track:
-        if disp > config.moving_displacement and len(world) >= 2:
-            yw = trajectory_yaw_world(world, config.yaw_smoothing_frames)
-            yaws_all[tr.track_id] = {t: yaw_world_to_camera(yw[t], cm.cam_to_ref[t]) for t in clouds if t in yw}
-            moving_heads.setdefault(tr.cls, []).append(float(np.median(list(yw.values()))))
-    ego = ego_heading(cm.cam_to_ref)
-    for tr, _fused, clouds, ref, ref_cloud, _world, _disp in per_track:
-        if tr.track_id in yaws_all:
+    for rec in records:
+        rec.moving = rec.displacement > motion.moving_displacement and len(rec.world) >= 2
+        if rec.moving:
+            yw = trajectory_yaw_world(rec.world, motion.yaw_smoothing_frames)
+            rec.yaws = {t: yaw_world_to_camera(yw[t], cam_to_ref[t]) for t in rec.clouds if t in yw}
+            moving_heads.setdefault(rec.track.cls, []).append(float(np.median(list(yw.values()))))
+    ego = ego_heading(cam_to_ref)
+    for rec in records:
+        if rec.moving:
             continue
-        ry_ref = static_yaw(ref_cloud, config.static_yaw)
-        rear = car_rear_score(ref_cloud, ry_ref) if config.static_shape_cue and tr.cls == "Car" else 0.0
-        if rear > config.shape_cue_margin:
-            ry_ref = G.wrap_angle(ry_ref + np.pi)
-        ry_w = yaw_camera_to_world(ry_ref, cm.cam_to_ref[ref])
-        if abs(rear) > config.shape_cue_margin:
-            out.stats["static_heading_by_shape"] = out.stats.get("static_heading_by_shape", 0) + 1
-        elif config.resolve_static_flip:
-            refdir = ego
-            near = [m for m in moving_heads.get(tr.cls, [])
-                    if abs(G.wrap_angle(2 * (m - ry_w))) < 2 * np.radians(30)]  # same axis, either heading
-            if near:
-                refdir = near[0]
-            ry_w = resolve_flip(ry_w, refdir)
-        yaws_all[tr.track_id] = {t: yaw_world_to_camera(ry_w, cm.cam_to_ref[t]) for t in clouds}
-    timings["motion"] = time.perf_counter() - tick
+        ry_w = static_heading(rec.ref_cloud, rec.track.cls, cam_to_ref[rec.ref], motion,
+                              moving_heads.get(rec.track.cls, []), ego, stats)
+        rec.yaws = {t: yaw_world_to_camera(ry_w, cam_to_ref[t]) for t in rec.clouds}
 
-    # ---- boxes
-    tick = time.perf_counter()
-    clouds_out = {} if return_clouds else None
-    for tr, fused, clouds, ref, ref_cloud, world, disp in per_track:
-        moving = disp > config.moving_displacement and len(world) >= 2
-        boxes = fit_track_boxes(clouds, yaws_all[tr.track_id], tr.cls, config, pad_px=config.fusion_mask_erode,
-                                fy=float(K[1, 1]))
-        n_objs = 0
-        for t, b in sorted(boxes.items()):
-            observed = t in tr.observations
-            # observed: geometric mean of the track's and this frame's detection score (ranks frames
-            # within a track, which the AP's score sweep needs); recovered: the track score, discounted
-            score = float(np.sqrt(tr.score * float(wp.instances[t].scores[tr.observations[t]]))) if observed \
-                else tr.score * config.recovered_score_factor
-            obj = to_kitti(b, tr.cls, score, K, w, h)
-            if obj is None:
-                continue
-            fl = list(b.flags) + list(fused.flags) + ([] if observed else ["recovered"]) + \
-                (["few_points"] if len(clouds[t]) < config.min_box_points else [])
-            src = wp.instances[t].source
-            if observed and src is not None:
-                # how this frame's mask was made (e.g. the boxes segmenter: depth_mode / eroded_box)
-                fl.append(f"mask:{src[tr.observations[t]]}")
-            out.objects[t].append(obj)
-            out.track_ids[t].append(tr.track_id)
-            out.motion[t].append("moving" if moving else "static")
-            out.flags[t].append(sorted(set(fl)))
-            n_objs += 1
-        if n_objs == 0:
-            log.append(f"track {tr.track_id} ({tr.cls}): no box in view in any frame")
-            continue
-        out.tracks.append(TrackSummary(tr.track_id, tr.cls, tr.score, bool(moving), float(disp), int(ref),
-                                       int(len(ref_cloud)), sorted(tr.observations),
-                                       sorted(set(fused.flags))))
-        if clouds_out is not None:
-            clouds_out[tr.track_id] = (int(ref), np.asarray(ref_cloud))
-    out.clouds = clouds_out
-    timings["boxes"] = time.perf_counter() - tick
-    out.stats.update({f"seconds_{k}": v for k, v in timings.items()})
-    out.stats["seconds_geometry"] = float(sum(timings.values()))
-    return out
+
+def static_heading(ref_cloud: np.ndarray, cls: str, ref_cam_to_ref: np.ndarray, motion: MotionConfig,
+                   moving_heads: Sequence[float], ego: float, stats: dict[str, float]) -> float:
+    """World heading (KITTI ry in the reference camera, radians) of a static object.
+
+    The axis from its cloud (``ref_cloud`` (n,3) in the camera ``ref_cam_to_ref`` maps to the
+    reference camera); the heading by the car's shape where ``motion.static_shape_cue`` and the
+    score clear the margin, else (``resolve_static_flip``) toward the first moving heading of its
+    class on the same axis (within 30 deg), else toward the ego travel ``ego``.
+    """
+    ry_ref = static_yaw(ref_cloud, motion.static_yaw)
+    rear = car_rear_score(ref_cloud, ry_ref) if motion.static_shape_cue and cls == "Car" else 0.0
+    if rear > motion.shape_cue_margin:
+        ry_ref = G.wrap_angle(ry_ref + np.pi)
+    ry_w = yaw_camera_to_world(ry_ref, ref_cam_to_ref)
+    if abs(rear) > motion.shape_cue_margin:
+        stats["static_heading_by_shape"] = stats.get("static_heading_by_shape", 0) + 1
+    elif motion.resolve_static_flip:
+        refdir = ego
+        near = [m for m in moving_heads
+                if abs(G.wrap_angle(2 * (m - ry_w))) < 2 * np.radians(30)]  # same axis, either heading
+        if near:
+            refdir = near[0]
+        ry_w = resolve_flip(ry_w, refdir)
+    return ry_w
 
 
 def static_yaw(points: np.ndarray, method: str) -> float:
@@ -347,12 +422,58 @@ def static_yaw(points: np.ndarray, method: str) -> float:
 AUTO_LSHAPE_MIN_ON_SIDES = 0.5
 
 
+# ---------------------------------------------------------------------------------- boxes
+def add_track_boxes(out: WindowLabels, records: Sequence[TrackRecord], instances: Sequence[Instances],
+                    K: np.ndarray, image_wh: tuple[int, int], config: PlotConfig, *, return_clouds: bool) -> None:
+    """Fit and append every record's boxes to ``out`` (frames of size ``image_wh`` = (width, height) px),
+    with its TrackSummary and, with ``return_clouds``, its cloud."""
+    clouds_out: dict[int, tuple[int, np.ndarray]] | None = {} if return_clouds else None
+    for rec in records:
+        tr = rec.track
+        if _add_boxes_of(out, rec, instances, K, image_wh, config) == 0:
+            out.log.append(f"track {tr.track_id} ({tr.cls}): no box in view in any frame")
+            continue
+        out.tracks.append(TrackSummary(tr.track_id, tr.cls, tr.score, bool(rec.moving), float(rec.displacement),
+                                       int(rec.ref), int(len(rec.ref_cloud)), sorted(tr.observations),
+                                       sorted(set(rec.fused.flags))))
+        if clouds_out is not None:
+            clouds_out[tr.track_id] = (int(rec.ref), np.asarray(rec.ref_cloud))
+    out.clouds = clouds_out
+
+
+def _add_boxes_of(out: WindowLabels, rec: TrackRecord, instances: Sequence[Instances], K: np.ndarray,
+                  image_wh: tuple[int, int], config: PlotConfig) -> int:
+    """Append one record's boxes in view to ``out``; returns how many."""
+    tr = rec.track
+    boxes = fit_track_boxes(rec.clouds, rec.yaws, tr.cls, config.boxes, pad_px=config.fusion.mask_erode,
+                            fy=float(K[1, 1]))
+    n_objs = 0
+    for t, b in sorted(boxes.items()):
+        observed = t in tr.observations
+        # observed: geometric mean of the track's and this frame's detection score (ranks frames
+        # within a track, which the AP's score sweep needs); recovered: the track score, discounted
+        score = float(np.sqrt(tr.score * float(instances[t].scores[tr.observations[t]]))) if observed \
+            else tr.score * config.boxes.recovered_score_factor
+        obj = to_kitti(b, tr.cls, score, K, *image_wh)
+        if obj is None:
+            continue
+        fl = list(b.flags) + list(rec.fused.flags) + ([] if observed else [BoxFlag.RECOVERED]) + \
+            ([BoxFlag.FEW_POINTS] if len(rec.clouds[t]) < config.boxes.min_box_points else [])
+        src = instances[t].source
+        if observed and src is not None:
+            # how this frame's mask was made (e.g. the boxes segmenter: depth_mode / eroded_box)
+            fl.append(BoxFlag.mask(src[tr.observations[t]]))
+        out.add_box(t, obj, tr.track_id, MotionState.of(rec.moving), sorted(set(fl)))
+        n_objs += 1
+    return n_objs
+
+
 # ---------------------------------------------------------------------------------- baseline
 def single_frame_baseline(frame: Frame, perception: Perception, config: PlotConfig | None = None) -> WindowLabels:
     """One frame, no memory, no fusion: a PCA box per detection on that frame's pseudo-LiDAR.
 
-    Uses the same lifting, outlier filter, PCA yaw (flip toward the camera's +z axis) and box fit
-    as ``label_window``. Every detection of the segmenter is kept (there is no memory to apply tau).
+    Uses the same lifting, outlier filter, static yaw (flip toward the camera's +z axis) and box
+    fit as ``label_window``. Every detection of the segmenter is kept (there is no memory to apply tau).
     """
     config = config or PlotConfig()
     out = WindowLabels.empty(frame.key[0], [frame.key[1]], f"single-frame baseline {frame.key}")
@@ -368,30 +489,22 @@ def single_frame_baseline(frame: Frame, perception: Perception, config: PlotConf
         out.log.append("depth is invalid everywhere: no boxes")
         return out
     rng = np.random.default_rng(config.seed)
-    eye = np.eye(4)[None]
-    ego = ego_heading(eye)
+    ego = ego_heading(np.eye(4)[None])
     for k in range(len(inst)):
-        pts = lift_mask(inst.masks[k], depth, K, erode=config.fusion_mask_erode,
-                        max_points=config.fusion_points_per_frame, depth_gate=config.depth_gate, rng=rng)
-        pts = remove_outliers(pts, config.outlier_filter, statistical_neighbors=config.statistical_neighbors,
-                              statistical_std_ratio=config.statistical_std_ratio, radius_radius=config.radius_radius,
-                              radius_min_points=config.radius_min_points, dbscan_eps=config.dbscan_eps,
-                              dbscan_min_points=config.dbscan_min_points)
+        pts = remove_outliers(_lift(inst.masks[k], depth, K, config.fusion, rng), config.outliers)
         if len(pts) == 0:
             out.log.append(f"detection {k}: no valid depth on its mask")
             continue
-        ry = static_yaw(pts, config.static_yaw)
-        if config.resolve_static_flip:
+        ry = static_yaw(pts, config.motion.static_yaw)
+        if config.motion.resolve_static_flip:
             ry = resolve_flip(ry, ego)
         cls = inst.classes[k]
-        boxes = fit_track_boxes({0: pts}, {0: ry}, cls, config, pad_px=config.fusion_mask_erode, fy=float(K[1, 1]))
+        boxes = fit_track_boxes({0: pts}, {0: ry}, cls, config.boxes, pad_px=config.fusion.mask_erode,
+                                fy=float(K[1, 1]))
         if 0 not in boxes:
             continue
         obj = to_kitti(boxes[0], cls, float(inst.scores[k]), K, w, h)
         if obj is None:
             continue
-        out.objects[0].append(obj)
-        out.track_ids[0].append(k)
-        out.motion[0].append("static")
-        out.flags[0].append(sorted(set(boxes[0].flags + ["single_frame"])))
+        out.add_box(0, obj, k, MotionState.STATIC, sorted(set(boxes[0].flags + [BoxFlag.SINGLE_FRAME])))
     return out

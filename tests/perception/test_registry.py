@@ -187,8 +187,8 @@ def test_paper_configs_load_with_the_paper_settings(name):
     data = yaml.safe_load(path.read_text())
     cfg = PlotConfig.from_dict(data["plot"], source=str(path))
     # PLOT.tex appendix "Hyperparameters for Pseudo-labeling"
-    assert (cfg.window, cfg.visibility_threshold, cfg.background_max_depth, cfg.hungarian_iou) == (20, 0.6, 50.0, 0.4)
-    assert (cfg.max_missed, cfg.min_track_length, cfg.moving_displacement, cfg.with_scale) == (4, 5, 2.0, False)
+    assert (cfg.window, cfg.camera.visibility_threshold, cfg.camera.background_max_depth, cfg.memory.hungarian_iou) == (20, 0.6, 50.0, 0.4)
+    assert (cfg.memory.max_missed, cfg.memory.min_track_length, cfg.motion.moving_displacement, cfg.with_scale) == (4, 5, 2.0, False)
     per = perception_settings(data, source=str(path))
     assert (per["segmenter"], per["depth"], per["tracker"]) == ("grounded-sam", "unidepth", "alltracker")
     assert per["segmenter_options"]["box_threshold"] == 0.3 and per["segmenter_options"]["text_threshold"] == 0.25

@@ -3,6 +3,13 @@
 import numpy as np
 
 from plot_train.plot.camera_motion import ate, estimate_camera_motion
+from plot_train.plot.config import CameraConfig
+
+
+def _motion(tr, depths, K, *, with_scale=False, **camera):
+    """Eq. 4 with the default camera section, ``camera`` fields changed."""
+    return estimate_camera_motion(tr.tracks, tr.visibility, depths, K, CameraConfig(**camera), with_scale=with_scale,
+                                  seed=0)
 
 
 def _grid_tracks(world, step=12, every=4):
@@ -25,7 +32,7 @@ def _rot_err_deg(a, b):
 def test_ate_under_5cm_with_clean_depth_turning_camera_and_unmasked_movers(turning_scene):
     w = turning_scene
     tr, depths = _grid_tracks(w)
-    cm = estimate_camera_motion(tr.tracks, tr.visibility, depths, w.K)
+    cm = _motion(tr, depths, w.K)
     err = ate(cm.cam_to_ref, w.poses)
     print("ATE per frame (m):", err.round(3), cm.method)
     assert cm.ok.all()
@@ -37,7 +44,7 @@ def test_chaining_when_few_tracks_reach_the_reference(scene):
     w = scene
     tr, depths = _grid_tracks(w)
     # force chaining: require more shared tracks than any frame has with frame 0
-    cm = estimate_camera_motion(tr.tracks, tr.visibility, depths, w.K, min_common=10**6)
+    cm = _motion(tr, depths, w.K, min_common=10**6)
     assert set(cm.method[1:]) == {"chained"}
     assert ate(cm.cam_to_ref, w.poses).max() < 0.1  # composed: a little drift is allowed
 
@@ -47,8 +54,8 @@ def test_sim3_recovers_a_depth_scale_drift(scene):
     tr, depths = _grid_tracks(w)
     scale = 1 + 0.02 * np.arange(w.T)  # the depth of frame t is 2 % per frame too far
     drifted = depths * scale[:, None, None]
-    se3 = estimate_camera_motion(tr.tracks, tr.visibility, drifted, w.K, threshold=0.5)
-    sim3 = estimate_camera_motion(tr.tracks, tr.visibility, drifted, w.K, with_scale=True, threshold=0.5)
+    se3 = _motion(tr, drifted, w.K, ransac_threshold=0.5)
+    sim3 = _motion(tr, drifted, w.K, with_scale=True, ransac_threshold=0.5)
     s = np.cbrt(np.linalg.det(sim3.cam_to_ref[:, :3, :3]))
     assert np.allclose(s, 1 / scale, atol=0.01)
     assert ate(sim3.cam_to_ref, w.poses).max() < ate(se3.cam_to_ref, w.poses).max()
@@ -57,16 +64,18 @@ def test_sim3_recovers_a_depth_scale_drift(scene):
 def test_degenerate_inputs_give_identity_not_errors(scene):
     w = scene
     tr, depths = _grid_tracks(w)
-    cm = estimate_camera_motion(tr.tracks, tr.visibility, np.zeros_like(depths), w.K)
+    cm = _motion(tr, np.zeros_like(depths), w.K)
     assert np.allclose(cm.cam_to_ref, np.eye(4)) and not cm.ok[1:].any() and cm.log
-    one = estimate_camera_motion(tr.tracks[:1], tr.visibility[:1], depths[:1], w.K)
+    one = estimate_camera_motion(tr.tracks[:1], tr.visibility[:1], depths[:1], w.K, CameraConfig(), with_scale=False,
+                                 seed=0)
     assert one.cam_to_ref.shape == (1, 4, 4) and one.ok.all()
-    none = estimate_camera_motion(np.zeros((5, 0, 2)), np.zeros((5, 0), bool), depths[:5], w.K)
+    none = estimate_camera_motion(np.zeros((5, 0, 2)), np.zeros((5, 0), bool), depths[:5], w.K, CameraConfig(),
+                                  with_scale=False, seed=0)
     assert np.allclose(none.cam_to_ref, np.eye(4))
 
 
 def test_static_camera_is_identity(static_camera_scene):
     w = static_camera_scene
     tr, depths = _grid_tracks(w)
-    cm = estimate_camera_motion(tr.tracks, tr.visibility, depths, w.K)
+    cm = _motion(tr, depths, w.K)
     assert np.abs(cm.cam_to_ref[:, :3, 3]).max() < 0.02

@@ -145,7 +145,7 @@ def test_config_sections_and_flags_override(world, tmp_path):
     args = _parser().parse_args(["--data", str(world), "--layout", "synthetic", "--out", "x", "--config",
                                  str(cfg_file)])
     cfg, section = load_label_config(args)
-    assert cfg.window == 7 and cfg.hungarian_iou == 0.35 and section["tracker"] == "flow"
+    assert cfg.window == 7 and cfg.memory.hungarian_iou == 0.35 and section["tracker"] == "flow"
     kw, p = _build(["--data", str(world), "--layout", "synthetic", "--out", "x"], section)
     assert isinstance(p.tracker, FlowTracker) and kw["tracker_options"] == {"preset": "fast"}
     kw, p = _build(["--data", str(world), "--layout", "synthetic", "--out", "x", "--tracker", "sim"], section)

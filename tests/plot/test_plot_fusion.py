@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from plot_train.plot.config import PlotConfig
+from plot_train.plot.config import OutlierConfig, PlotConfig
 from plot_train.plot.fusion import lift_mask, remove_outliers
 from plot_train.plot.pipeline import label_window
 from tests.plot.plot_fakeworld import rot_y
@@ -67,8 +67,7 @@ def test_outlier_filters_remove_stray_points(method):
     rng = np.random.default_rng(1)
     inliers = rng.uniform([-2, -1.5, 10], [2, 0, 11.6], (600, 3))
     outliers = rng.uniform([-10, -5, 0], [10, 5, 40], (30, 3))
-    kept = remove_outliers(np.concatenate([inliers, outliers]), method, **(
-        {"radius_radius": 0.5} if method == "radius" else {}))
+    kept = remove_outliers(np.concatenate([inliers, outliers]), OutlierConfig(method=method))
     is_in = (np.abs(kept[:, 0]) <= 2) & (kept[:, 2] >= 10) & (kept[:, 2] <= 11.6) & (kept[:, 1] <= 0) & \
         (kept[:, 1] >= -1.5)
     assert is_in.sum() >= 0.9 * 600
@@ -76,5 +75,5 @@ def test_outlier_filters_remove_stray_points(method):
 
 
 def test_no_fusion_ablation_runs(scene):
-    lab = label_window(scene.window(), scene.perception(), PlotConfig(fusion=False))
+    lab = label_window(scene.window(), scene.perception(), PlotConfig().replace(fusion=False))
     assert sum(len(o) for o in lab.objects) > 0

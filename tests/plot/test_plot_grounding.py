@@ -5,6 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from plot_train.perception.protocols import Instances
+from plot_train.plot.config import GroundingConfig
 from plot_train.plot.grounding import build_queries, hull_mask_iou, hungarian, mask_boxes
 
 
@@ -40,8 +41,9 @@ def test_queries_inside_masks_and_background_outside():
     H, W = 60, 90
     m1, m2 = _rect_mask(H, W, 5, 5, 30, 30), _rect_mask(H, W, 50, 20, 80, 50)
     inst = Instances(np.stack([m1, m2]), ["Car", "Car"], np.array([0.9, 0.8]))
-    q, obj, bg = build_queries([inst, inst], (H, W), object_points=20, object_mask_erode=1,
-                               background_points=100, background_query_every=1, background_margin=3, seed=0)
+    grounding = GroundingConfig(object_points=20, object_mask_erode=1, background_points=100,
+                                background_query_every=1, background_margin=3)
+    q, obj, bg = build_queries([inst, inst], (H, W), grounding, seed=0)
     for (t, k), idx in obj.items():
         m = [m1, m2][k]
         assert len(idx) == 20 and (q[idx, 0] == t).all()
@@ -49,6 +51,5 @@ def test_queries_inside_masks_and_background_outside():
     union = m1 | m2
     assert len(bg) == 100 and not union[q[bg, 2].astype(int), q[bg, 1].astype(int)].any()
     # seeded: the same seed gives the same queries
-    q2, _, _ = build_queries([inst, inst], (H, W), object_points=20, object_mask_erode=1, background_points=100,
-                             background_query_every=1, background_margin=3, seed=0)
+    q2, _, _ = build_queries([inst, inst], (H, W), grounding, seed=0)
     assert np.array_equal(q, q2)

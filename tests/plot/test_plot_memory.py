@@ -3,7 +3,7 @@
 import numpy as np
 
 from plot_train.perception.protocols import Instances
-from plot_train.plot.config import PlotConfig
+from plot_train.plot.config import MemoryConfig, PlotConfig
 from plot_train.plot.memory import detection_centres, run_memory
 from plot_train.plot.pipeline import run_perception
 
@@ -39,10 +39,7 @@ def _associate(world, segmenter, cfg):
     wp = run_perception(win, p, cfg)
     cam = world.poses  # exact ego-motion: this test is about association alone
     centres = detection_centres(wp.instances, wp.depths, world.K, cam)
-    res = run_memory(wp.instances, wp.grounding, centres, **{k: getattr(cfg, k) for k in (
-        "hungarian_iou", "tau", "max_missed", "min_track_length", "min_tracked_points", "gom_class_vote",
-        "gom_merge_duplicates", "gom_relink", "gom_discard_incoherent", "merge_iou", "merge_min_fraction",
-        "relink_distance", "incoherent_depth_jump")})
+    res = run_memory(wp.instances, wp.grounding, centres, cfg.memory)
     return res, wp
 
 
@@ -86,7 +83,7 @@ def test_occlusion_gap_is_relinked_and_fragments_without_relink(scene):
     res, wp = _associate(scene, seg, PlotConfig())
     _, n_tracks = _scores(res, wp)
     assert n_tracks[1] == 1 and res.stats["relinked"] >= 1
-    off = PlotConfig(gom_relink=False, gom_merge_duplicates=False, min_track_length=3)
+    off = PlotConfig().replace(gom_relink=False, gom_merge_duplicates=False, min_track_length=3)
     res_off, wp_off = _associate(scene, seg, off)
     _, n_off = _scores(res_off, wp_off)
     assert n_off[1] == 2  # the ablation shows the fragment
@@ -94,7 +91,7 @@ def test_occlusion_gap_is_relinked_and_fragments_without_relink(scene):
 
 def test_duplicate_detections_are_merged(scene):
     seg = GapSegmenter(scene.perception().segmenter, obj=-1, frames=[], duplicate=0)
-    res, wp = _associate(scene, seg, PlotConfig(tau=0.5))
+    res, wp = _associate(scene, seg, PlotConfig().replace(tau=0.5))
     # the duplicate (score 0.55 > tau) opened an entry; the merge check folds it into object 0's
     owners = [tr for tr in res.tracks if any(wp.instances[t].gt_ids[k] == 0 for t, k in tr.observations.items())]
     assert len(owners) == 1 and res.stats["merged"] >= 1
@@ -125,5 +122,6 @@ def test_tau_short_tracklets_and_class_vote(scene):
     assert by_obj[0].cls == "Car"
     assert 5 not in by_obj and res.stats["low_score_ignored"] > 0
     # a window of 3 frames: tracks are kept if they span all 3 (min(5, T))
-    short = run_memory(wp.instances[:3], wp.grounding, [np.full((len(i), 3), np.nan) for i in wp.instances[:3]])
+    short = run_memory(wp.instances[:3], wp.grounding, [np.full((len(i), 3), np.nan) for i in wp.instances[:3]],
+                       MemoryConfig())
     assert short.tracks

@@ -126,7 +126,7 @@ def test_object_with_three_points_gets_a_flagged_prior_box():
             return Instances(m, inst.classes, inst.scores)
 
     p.segmenter = Few()
-    cfg = PlotConfig(object_mask_erode=0, fusion_mask_erode=0, min_track_length=2)
+    cfg = PlotConfig().replace(object_mask_erode=0, fusion_mask_erode=0, min_track_length=2)
     lab = label_window(w.window(), p, cfg)
     _check_lengths(lab)
     flags = [f for fr in lab.flags for f in fr]

@@ -4,8 +4,6 @@ The synthetic world's car meshes (body, tapered cabin behind the centre, wheels)
 heading; the fake world's box-shaped cars are symmetric, so the cue must abstain on them.
 """
 
-import dataclasses
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -18,7 +16,7 @@ from plot_train.plot.config import PlotConfig, preset
 from plot_train.plot.motion import car_rear_score
 from plot_train.plot.pipeline import label_window
 
-MARGIN = PlotConfig().shape_cue_margin
+MARGIN = PlotConfig().motion.shape_cue_margin
 
 
 def surface_points(vertices, faces, n, rng):
@@ -130,7 +128,7 @@ def static_heading_errors(world, config):
 
 def test_shape_cue_turns_flipped_parked_cars_around(car_world):
     plain, cars = static_heading_errors(car_world, PlotConfig())
-    cue, cars_cue = static_heading_errors(car_world, dataclasses.replace(PlotConfig(), static_shape_cue=True))
+    cue, cars_cue = static_heading_errors(car_world, PlotConfig().replace(static_shape_cue=True))
     assert cars_cue == cars  # the cue only turns boxes: the same labels are matched
     assert len(set(cars)) >= 5, f"too few parked cars matched for a finding: {sorted(set(cars))}"
     flipped = np.radians(150)
