@@ -25,7 +25,7 @@ import numpy as np
 
 from plot_train.data.frames import Frame, Window
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.perception.protocols import Instances, Perception
+from plot_train.perception.protocols import Instances, Perception, Tracks
 from plot_train.plot import _geom as G
 from plot_train.plot.boxes import fit_track_boxes, to_kitti
 from plot_train.plot.camera_motion import estimate_camera_motion
@@ -79,6 +79,7 @@ class WindowLabels:
 
     ``cam_to_ref`` (T,4,4): camera of frame t -> camera of the window's first frame (metres).
     ``clouds`` (with ``return_clouds``): track id -> (reference window index, (n,3) points in that camera).
+    ``point_tracks`` (with ``return_tracks``): the tracker's output over the window (all queries).
     """
 
     sequence: str
@@ -92,6 +93,7 @@ class WindowLabels:
     clouds: dict[int, tuple[int, np.ndarray]] | None = None
     log: list[str] = field(default_factory=list)
     stats: dict[str, float] = field(default_factory=dict)
+    point_tracks: Tracks | None = None
 
     @staticmethod
     def empty(sequence: str, frame_ids: list[int], reason: str) -> WindowLabels:
@@ -140,7 +142,7 @@ def depths_for_tracks(depths: np.ndarray) -> np.ndarray:
 
 
 def label_window(window: Window, perception: Perception, config: PlotConfig | None = None, *,
-                 return_clouds: bool = False) -> WindowLabels:
+                 return_clouds: bool = False, return_tracks: bool = False) -> WindowLabels:
     """Label one window (see module docstring). Never raises on bad input (the reason is logged)."""
     config = config or PlotConfig()
     if len(window.frames) == 0:
@@ -150,6 +152,8 @@ def label_window(window: Window, perception: Perception, config: PlotConfig | No
     t_perc = time.perf_counter() - t0
     labels = label_from_perception(window, wp, config, return_clouds=return_clouds)
     labels.stats["seconds_perception"] = t_perc
+    if return_tracks:
+        labels.point_tracks = wp.grounding.tracks
     return labels
 
 
