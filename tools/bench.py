@@ -175,8 +175,8 @@ def part_loader(a) -> None:
     print(out.stdout.strip() if out.returncode == 0 else f"bench_pseudo failed ({out.returncode}):\n{out.stderr[-2000:]}")
     print()
     from plot_train.data.kitti.splits import read_split
+    from plot_train.plot.windows import synthetic_keyframe_tasks
     from plot_train.pseudo.source import PlotLabelSource, PseudoSettings
-    from plot_train.pseudo.windows import synthetic_keyframe_specs
     from plot_train.train.config import AugmentConfig
     from plot_train.train.kitti_dataset import KittiDetectionDataset
 
@@ -184,7 +184,7 @@ def part_loader(a) -> None:
     obj = root / "object" / "training"
     ids = read_split(obj, "trainval")
     settings = PseudoSettings()
-    specs = synthetic_keyframe_specs(root, ids, mode=settings.window_mode, size=settings.window)
+    specs = synthetic_keyframe_tasks(root, ids, mode=settings.window_mode, size=settings.window)
     rates = {"miss": [], "hit": []}
     for _ in range(a.repeats):
         with tempfile.TemporaryDirectory() as cache:

@@ -29,7 +29,6 @@ def main() -> None:
 
     from plot_train.data.synthetic.config import WorldConfig
     from plot_train.data.synthetic.writer import write_world
-    from plot_train.pseudo.dataset import PseudoLabelDataset
     from plot_train.pseudo.source import build_label_source
     from plot_train.train.config import config_from_dict
     from plot_train.train.datamodule import KittiDataModule
@@ -50,11 +49,10 @@ def main() -> None:
     cfg = config_from_dict(raw)
     dm = KittiDataModule(cfg=cfg)
     source = build_label_source(cfg, cfg.data.root, "train")
-    base = dm._dataset("train", True, None)
-    ds = PseudoLabelDataset(base, source)
+    ds = dm._dataset("train", True, source)
     # one sample per window: the first touches an uncached window (miss), the second its cached twin (hit)
     by_window: dict[tuple, list[int]] = {}
-    for i, fid in enumerate(ds.base.ids):
+    for i, fid in enumerate(ds.ids):
         by_window.setdefault((source.specs[fid].sequence, source.specs[fid].start), []).append(i)
     miss, hit = [], []
     for idx in list(by_window.values())[: args.repeats]:

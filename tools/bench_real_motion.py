@@ -7,7 +7,7 @@ What runs (``--variants``):
       ``FlowTracker``; ``lidar`` depth = Velodyne scans projected into camera 2), then
       ``label_from_perception`` (its camera-motion stage: the tracks lifted with the depth, Umeyama in
       RANSAC per frame against the window's first frame), windows of ``PlotConfig.window`` (20, the
-      paper's) chained by ``plot_train.plot.command._link`` (one 2-frame background registration from
+      paper's) chained by ``plot_train.plot.sequence.link_windows`` (one 2-frame background registration from
       a window's first frame to the previous window's last; a failed link chains with the identity);
     * ``stage:R`` (diagnosis): ``estimate_camera_motion`` called directly with the PlotConfig values
       the labeler passes, on the raw LiDAR depth (R = 0) or on depth where every empty pixel takes the
@@ -132,17 +132,17 @@ class Perceived:
 def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = True) -> Perceived:
     """Run the labeler's perception over ``seq`` (a loaders FrameSequence) window by window.
 
-    Mirrors ``plot-train label``: ``window_spans(len(seq), size, min_last=min(5, size))`` windows and
+    Mirrors ``plot-train label``: ``plot_train.plot.windows.sequence_spans(len(seq), size)`` windows and
     ``run_perception`` per window; with ``chain``, also the perception of the 2-frame window
-    (previous window's last frame, this window's first) that ``plot_train.plot.command._link``
+    (previous window's last frame, this window's first) that ``plot_train.plot.sequence.link_windows``
     registers (object_points=1), for the "stage" mode of :func:`camera_motion`.
     """
     from plot_train.data.frames import Window
-    from plot_train.data.loaders.windows import window_spans
     from plot_train.plot.pipeline import run_perception
+    from plot_train.plot.windows import sequence_spans
 
     size = int(window or cfg.window)
-    spans = window_spans(len(seq), size, min_last=min(5, size))
+    spans = sequence_spans(len(seq), size)
     wins, wps, links = [], [], []
     t_perc = t_link = 0.0
     prev_last = None
@@ -192,7 +192,7 @@ def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler"
 
     ``mode="labeler"``: exactly what ``plot-train label`` computes: ``label_from_perception`` (its
     camera-motion stage, with whatever depth handling the labeler has) and, between windows,
-    ``plot_train.plot.command._link`` (a failed link chains with the identity, as the command does).
+    ``plot_train.plot.sequence.link_windows`` (a failed link chains with the identity, as the command does).
     ``mode="stage"`` (diagnosis): ``estimate_camera_motion`` called directly on the raw LiDAR depth,
     or on depth filled by :func:`fill_depth_nearest` with ``depth_fill`` px, the links likewise.
     """
@@ -210,8 +210,8 @@ def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler"
         t0 = time.perf_counter()
         link = None
         if mode == "labeler":
-            from plot_train.plot.command import _link
             from plot_train.plot.pipeline import label_from_perception
+            from plot_train.plot.sequence import link_windows
 
             labels = label_from_perception(win, wp, cfg)
             cam = labels.cam_to_ref
@@ -221,7 +221,7 @@ def camera_motion(perceived: Perceived, cfg, *, name: str, mode: str = "labeler"
             log = labels.log[1:]
             t_cm += float(labels.stats.get("seconds_camera_motion", 0.0))
             if k > 0:
-                link = _link(perceived.windows[k - 1].frames[-1], win.frames[0], perceived.perception, cfg)
+                link = link_windows(perceived.windows[k - 1].frames[-1], win.frames[0], perceived.perception, cfg)
         else:
             cm = _camera_motion(wp, K, cfg, depth_fill, fill_edge)
             cam, methods, n_pts, log = cm.cam_to_ref, list(cm.method), cm.n_points, cm.log

@@ -35,12 +35,9 @@ registration between consecutive windows (its last frame -> the next window's fi
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
-
-from plot_train.plot.command_layouts import Job as _Job
 
 LAYOUTS = ("synthetic", "kitti-object", "kitti-raw", "kitti-tracking", "kitti360", "video")
 BACKENDS = ("sim", "flow")
@@ -104,122 +101,9 @@ def _parse_shard(text: str) -> tuple[int, int]:
     return i, n
 
 
-# ---------------------------------------------------------------------------------- writing
-def _write_window(job: _Job, labels, out: Path, provenance: dict) -> dict:
-    from plot_train.data.kitti.labels import write_label_file
-    from plot_train.data.kitti.sidecar import write_sidecar
-
-    frames = range(len(labels.frame_ids)) if job.kind == "sequence" else [labels_keyframe(labels, job)]
-    written = 0
-    for name, t in zip(job.frame_names, frames):
-        path = job.label_dir / f"{name}.txt"
-        objs = labels.objects[t]
-        write_label_file(path, objs)
-        write_sidecar(path, {
-            "track_ids": labels.track_ids[t], "motion": labels.motion[t], "flags": labels.flags[t],
-            "scores": [o.score for o in objs], "window": job.name, "frame_in_window": int(t),
-            "provenance": provenance,
-        })
-        written += len(objs)
-    return {"objects": written}
-
-
-def labels_keyframe(labels, job) -> int:
-    return int(job.keyframe if job.keyframe is not None else 0)
-
-
-def _marker(out: Path, job: _Job) -> Path:
-    return out / "windows" / f"{job.name}.json"
-
-
-def _assemble_sequence(out: Path, seq: str, jobs: list[_Job], layout_synthetic: bool) -> None:
-    """poses.txt and the tracking-format label file of one sequence from its finished windows (prefix)."""
-    import numpy as np
-
-    from plot_train.data.kitti.labels import read_label_file
-    from plot_train.data.kitti.poses import write_poses
-    from plot_train.data.kitti.sidecar import read_sidecar
-    from plot_train.data.kitti.tracking import write_tracking_labels
-
-    mine = sorted((j for j in jobs if j.sequence == seq and j.kind == "sequence"), key=lambda j: j.seq_index)
-    poses, lines = [], []
-    T_prev_last = np.eye(4)  # first camera of the sequence <- last camera of the previous window
-    id_offset = 0
-    for j in mine:
-        m = _marker(out, j)
-        if not m.is_file():
-            break  # only a contiguous prefix of windows can be chained to the first camera
-        info = json.loads(m.read_text())
-        cam = np.array(info["cam_to_ref"])
-        link = np.array(info["link_to_previous"]) if info.get("link_to_previous") is not None else np.eye(4)
-        base = T_prev_last @ link if poses else np.eye(4)
-        for t, name in enumerate(j.frame_names):
-            poses.append(base @ cam[t])
-            path = j.label_dir / f"{name}.txt"
-            objs = read_label_file(path) if path.is_file() else []
-            side = read_sidecar(path) or {}
-            for o, tid in zip(objs, side.get("track_ids", [])):
-                lines.append((int(name), tid + id_offset, o))
-        T_prev_last = poses[-1]
-        id_offset += int(info.get("n_tracks", 0)) + 1
-    if not poses:
-        return
-    if layout_synthetic:
-        pose_path, track_path = out / "sequences" / seq / "poses.txt", out / "sequences" / seq / "label_02.txt"
-    else:
-        pose_path, track_path = out / "poses" / f"{seq}.txt", out / "label_02" / f"{seq}.txt"
-    write_poses(pose_path, np.array(poses))
-    by_frame: dict[int, list] = {}
-    for f, tid, o in lines:
-        by_frame.setdefault(f, []).append((tid, o))
-    write_tracking_labels(track_path, by_frame)
-
-
-def _link(prev_last, first, perception, cfg):
-    """cam(first of this window) -> cam(last of previous window) by a 2-frame camera registration."""
-    from plot_train.data.frames import Window
-    from plot_train.plot.camera_motion import estimate_camera_motion
-    from plot_train.plot.pipeline import depths_for_tracks, run_perception
-
-    wp = run_perception(Window(first.key[0], [prev_last, first]), perception, cfg.replace(object_points=1))
-    g = wp.grounding
-    cm = estimate_camera_motion(g.tracks.tracks[:, g.background], g.tracks.visibility[:, g.background],
-                                depths_for_tracks(wp.depths),
-                                first.K, visibility_threshold=0.0, max_depth=cfg.background_max_depth,
-                                with_scale=cfg.with_scale, threshold=cfg.camera_ransac_threshold,
-                                iterations=cfg.camera_ransac_iterations, min_common=cfg.camera_min_common,
-                                seed=cfg.seed)
-    return cm.cam_to_ref[1] if cm.ok[1] else None
-
-
-# ---------------------------------------------------------------------------------- run
-def _plan(args, cfg, size: int, out: Path, data: Path, perception_section: dict | None):
-    """(jobs, synthetic, build_perception kwargs, sequences for lidar, real sequences, source) of a run."""
-    from plot_train.plot import command_layouts as L
-    from plot_train.plot.command_backends import find_world, resolve_perception
-
-    synthetic = args.layout == "synthetic" or (data / "world.json").is_file()
-    world = find_world(args)
-    kw = resolve_perception(args, perception_section, synthetic=synthetic, layout=args.layout, world=world)
-    seqs, lidar_seqs = None, None
-    if synthetic:
-        jobs = L.synthetic_jobs(args, size, out)
-    elif args.layout == "kitti-object":
-        source = L.kitti_object_source(args, size)
-        jobs = L.kitti_object_jobs(source, L.object_indices(args, len(source.mapping)), out)
-        if kw["depth"] == "lidar":
-            # only the drives this shard reads are indexed (each a directory listing)
-            lidar_seqs = L.object_drives(source, [int(j.frame_names[0]) for j in _shard(jobs, args)])
-    else:
-        seqs = L.open_real_sequences(args)
-        jobs = L.sequence_jobs(seqs, size, out)
-        lidar_seqs = seqs
-    return jobs, synthetic, kw, lidar_seqs, seqs, world
-
-
-def _shard(jobs, args):
+def _shard(tasks: list, args) -> list:
     shard_i, shard_n = _parse_shard(args.shard)
-    mine = [j for k, j in enumerate(jobs) if k % shard_n == shard_i]
+    mine = [t for k, t in enumerate(tasks) if k % shard_n == shard_i]
     return mine if args.limit is None else mine[: args.limit]
 
 
@@ -235,13 +119,61 @@ def load_label_config(args) -> tuple[object, dict | None]:
     return cfg, perception_section
 
 
-def run(args: argparse.Namespace) -> int:
-    import numpy as np
-    from tqdm import tqdm
-
-    from plot_train.data.atomic import atomic_save_npz, atomic_write_json
+def _build_perception(kw: dict, world, plan, mine: list):
+    """(build_perception keywords with world and sequences, Perception); SystemExit naming the backends."""
     from plot_train.perception.registry import BackendUnavailable, build_perception
-    from plot_train.plot.pipeline import label_from_perception, run_perception
+    from plot_train.plot.command_layouts import object_drives
+
+    lidar_seqs = plan.sequences
+    if plan.object_source is not None and kw["depth"] == "lidar":
+        # only the drives this shard reads are indexed (each a directory listing)
+        lidar_seqs = object_drives(plan.object_source, [int(t.frame_names[0]) for t in mine])
+    try:
+        perception = build_perception(**kw, world=world, sequences=lidar_seqs)
+    except BackendUnavailable as exc:
+        raise SystemExit(f"plot-train label: {exc}") from None
+    except (ValueError, FileNotFoundError) as exc:
+        raise SystemExit(f"plot-train label: perception backends {kw['segmenter']}/{kw['depth']}/{kw['tracker']}: "
+                         f"{exc}") from None
+    return {**kw, "world": world, "sequences": lidar_seqs}, perception
+
+
+class _Tally:
+    """``on_result`` of the engine: the progress bar and the closing summary's counts."""
+
+    def __init__(self, skipped: int, todo: int) -> None:
+        from tqdm import tqdm
+
+        self.summary = {"windows": 0, "skipped_done": skipped, "frames": 0, "objects": 0, "seconds": 0.0,
+                        "failed": 0}
+        self.reasons: dict[str, int] = {}
+        self.bar = tqdm(total=todo, desc="plot-train label", unit="window", file=sys.stderr)
+
+    def __call__(self, task, result) -> None:
+        if isinstance(result, BaseException):
+            self.summary["failed"] += 1
+            self._count(f"error {type(result).__name__}")
+            print(f"plot-train label: window {task.name} failed: {result}", file=sys.stderr)
+        else:
+            for key in result["reasons"]:
+                self._count(key)
+            self.summary["windows"] += 1
+            self.summary["frames"] += result["frames"]
+            self.summary["objects"] += result["objects"]
+            self.summary["seconds"] += result["seconds"]
+        self.bar.update(1)
+
+    def _count(self, key: str) -> None:
+        self.reasons[key] = self.reasons.get(key, 0) + 1
+
+
+def run(args: argparse.Namespace) -> int:
+    from plot_train.plot.command_backends import find_world, resolve_perception
+    from plot_train.plot.command_layouts import is_synthetic, plan_windows, video_intrinsics
+    from plot_train.plot.engine import SerialEngine
+    from plot_train.plot.label_store import KittiFolderStore
+    from plot_train.plot.sequence import WorkerFactory, assemble_sequence
+    from plot_train.plot.windows import with_intrinsics
     from plot_train.report import Report
 
     t_start = time.perf_counter()
@@ -256,73 +188,31 @@ def run(args: argparse.Namespace) -> int:
     data = Path(args.data)
     if not data.exists():
         raise SystemExit(f"plot-train label: --data {data} does not exist")
-    jobs, synthetic, kw, lidar_seqs, seqs, world = _plan(args, cfg, size, out, data, perception_section)
-    mine = _shard(jobs, args)
-    try:
-        perception = build_perception(**kw, world=world, sequences=lidar_seqs)
-    except BackendUnavailable as exc:
-        raise SystemExit(f"plot-train label: {exc}") from None
-    except (ValueError, FileNotFoundError) as exc:
-        raise SystemExit(f"plot-train label: perception backends {kw['segmenter']}/{kw['depth']}/{kw['tracker']}: "
-                         f"{exc}") from None
-    intrinsics = "from the dataset's calibration files" if not synthetic else "the synthetic world's calibration"
-    if args.layout == "video" and seqs:
-        from plot_train.plot.command_layouts import video_intrinsics
-
-        intrinsics = video_intrinsics(seqs, perception.depth, kw["depth"],
-                                      given=args.intrinsics is not None or bool(args.k_file))
+    world = find_world(args)
+    kw = resolve_perception(args, perception_section, synthetic=is_synthetic(args), layout=args.layout, world=world)
+    plan = plan_windows(args, size)
+    mine = _shard(plan.tasks, args)
+    build_kw, perception = _build_perception(kw, world, plan, mine)
+    intrinsics = "from the dataset's calibration files" if not plan.synthetic else "the synthetic world's calibration"
+    if args.layout == "video" and plan.sequences:
+        intrinsics, estimated = video_intrinsics(plan.sequences, perception.depth, kw["depth"],
+                                                 given=args.intrinsics is not None or bool(args.k_file))
+        mine = with_intrinsics(mine, estimated)
     t_setup = time.perf_counter() - t_start
     provenance = {"perception": perception.identity(), "plot_config": cfg.to_dict(), "layout": args.layout,
                   "data": str(data)}
-    todo = [j for j in mine if not _marker(out, j).is_file()]
-    summary = {"windows": 0, "skipped_done": len(mine) - len(todo), "frames": 0, "objects": 0, "seconds": 0.0,
-               "failed": 0}
-    reasons: dict[str, int] = {}
-    prev_last: dict[str, object] = {}
+    store = KittiFolderStore(out, provenance=provenance, synthetic_layout=plan.synthetic)
+    todo = [t for t in mine if not store.done(t)]
     no_detector = perception.segmenter is None
-    bar = tqdm(todo, desc="plot-train label", unit="window", file=sys.stderr)
-    for job in bar:
-        t0 = time.perf_counter()
-        try:
-            window = job.load()
-            if job.kind == "keyframe":
-                job.keyframe = window.keyframe
-            labels, tracks = _label(window, perception, cfg, args.pictures, run_perception, label_from_perception)
-            info = _write_window(job, labels, out, provenance)
-            if no_detector and tracks is not None:
-                atomic_save_npz(out / "tracks" / f"{job.name}.npz", tracks=tracks.tracks,
-                                visibility=tracks.visibility, queries=tracks.queries,
-                                frame_ids=np.asarray(labels.frame_ids, np.int64))
-            link = None
-            if job.kind == "sequence" and job.seq_index > 0:
-                prev = _previous_last_frame(jobs, job, prev_last)
-                if prev is not None:
-                    link = _link(prev, window.frames[0], perception, cfg)
-            if window.frames:
-                prev_last[job.name] = window.frames[-1]
-            if args.pictures:
-                _pictures(out, job, window, labels)
-            for line in labels.log[1:]:
-                key = line.split(":")[0][:60]
-                reasons[key] = reasons.get(key, 0) + 1
-            atomic_write_json(_marker(out, job), {
-                "window": job.name, "frames": job.frame_names, "cam_to_ref": labels.cam_to_ref,
-                "link_to_previous": link, "n_tracks": len(labels.tracks), "log": labels.log,
-                "stats": labels.stats, "objects": info["objects"]})
-            summary["windows"] += 1
-            summary["frames"] += len(window.frames)
-            summary["objects"] += info["objects"]
-        except Exception as exc:  # one bad window must not lose the others
-            summary["failed"] += 1
-            key = f"error {type(exc).__name__}"
-            reasons[key] = reasons.get(key, 0) + 1
-            print(f"plot-train label: window {job.name} failed: {exc}", file=sys.stderr)
-        summary["seconds"] += time.perf_counter() - t0
+    tally = _Tally(skipped=len(mine) - len(todo), todo=len(todo))
+    SerialEngine().run(todo, WorkerFactory(build_kw, cfg, store, pictures=out if args.pictures else None,
+                                           keep_tracks=no_detector, perception=perception), tally)
+    tally.bar.close()
     t1 = time.perf_counter()
-    for seq in sorted({j.sequence for j in mine if j.kind == "sequence"}):
-        _assemble_sequence(out, seq, jobs, synthetic)
+    for seq in sorted({t.sequence for t in mine if t.kind == "sequence"}):
+        assemble_sequence(store, seq, plan.tasks)
     t_assemble = time.perf_counter() - t1
-    tables = _print_summary(summary, reasons)
+    tables = _print_summary(tally.summary, tally.reasons)
     rep.config = {
         "data": str(data), "layout": args.layout, "out": str(out), "frames_per_window": size,
         "shard": args.shard, "limit": args.limit, "config_file": args.config,
@@ -332,24 +222,10 @@ def run(args: argparse.Namespace) -> int:
     for heading, md in tables:
         rep.add(heading, md)
     rep.time("setup (config, index, backends)", t_setup)
-    rep.time("labeling (perception + PLOT + writing)", summary["seconds"])
+    rep.time("labeling (perception + PLOT + writing)", tally.summary["seconds"])
     rep.time("poses / tracking files", t_assemble)
     rep.write()
-    return 0 if summary["failed"] == 0 else 1
-
-
-def _label(window, perception, cfg, return_clouds, run_perception, label_from_perception):
-    """label_window's two halves, so the point tracks can be kept (--segmenter none writes them)."""
-    from plot_train.plot.pipeline import WindowLabels
-
-    if len(window.frames) == 0:
-        return WindowLabels.empty(window.sequence, [], "empty window: nothing to label"), None
-    t0 = time.perf_counter()
-    wp = run_perception(window, perception, cfg)
-    t_perc = time.perf_counter() - t0
-    labels = label_from_perception(window, wp, cfg, return_clouds=return_clouds)
-    labels.stats["seconds_perception"] = t_perc
-    return labels, wp.grounding.tracks
+    return 0 if tally.summary["failed"] == 0 else 1
 
 
 def _perception_md(kw, perception, intrinsics, no_detector) -> str:
@@ -365,16 +241,6 @@ def _perception_md(kw, perception, intrinsics, no_detector) -> str:
         md += ("\n\n--segmenter none: camera motion and point tracks only; label files are written empty, "
                "poses in poses.txt, tracks in tracks/<window>.npz.")
     return md
-
-
-def _previous_last_frame(jobs, job, cache):
-    for j in jobs:
-        if j.sequence == job.sequence and j.kind == "sequence" and j.seq_index == job.seq_index - 1:
-            if j.name in cache:
-                return cache[j.name]
-            w = j.load()
-            return w.frames[-1] if w.frames else None
-    return None
 
 
 def _yaml(path) -> tuple[dict, dict | None]:
@@ -400,16 +266,6 @@ def _yaml(path) -> tuple[dict, dict | None]:
         if not isinstance(data, dict):
             raise SystemExit(f"plot-train label: {p}: 'plot' must be a mapping of PlotConfig keys")
     return data, perception
-
-
-def _pictures(out, job, window, labels):
-    from plot_train.plot.viz import draw_boxes_on_frame, save_bev, save_clouds_ply
-
-    save_bev(out / "pictures" / f"{job.name}_bev.png", labels)
-    t = labels_keyframe(labels, job) if job.kind == "keyframe" else len(window.frames) // 2
-    draw_boxes_on_frame(out / "pictures" / f"{job.name}_frame{t:02d}.png", window.frames[t], labels.objects[t],
-                        labels.track_ids[t])
-    save_clouds_ply(out / "clouds", job.name, labels)
 
 
 def _print_summary(s, reasons) -> list[tuple[str, str]]:

@@ -17,64 +17,68 @@ When not given they are looked for under --data: ``raw/`` (or ``raw_data/``), an
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from plot_train.plot.windows import (
+    SequenceRef,
+    WindowTask,
+    kitti_object_tasks,
+    sequence_tasks,
+    synthetic_keyframe_tasks,
+    synthetic_sequence_tasks,
+)
 
-class Job:
-    """One window to label and where its labels go. ``kind`` is 'sequence' or 'keyframe'.
 
-    ``load()`` decodes the Window; ``frame_names`` are the label file stems, one per window frame
-    ('sequence') or the keyframe's alone ('keyframe'); ``seq_index`` orders a sequence's windows.
+@dataclass
+class LabelPlan:
+    """The windows of a ``plot-train label`` run and what its backends need to know of the data.
+
+    ``tasks``: every window of the dataset (all shards), in order; ``synthetic``: the data is a
+    synthetic world (its raw layout or its object layout); ``sequences``: the real FrameSequences
+    (kitti-raw, -tracking, kitti360, video), else None; ``object_source``: the real KITTI object
+    source (kitti-object), else None.
     """
 
-    def __init__(self, name: str, kind: str, sequence: str, load: Callable[[], Any], label_dir: Path,
-                 frame_names: list[str], seq_index: int = 0, keyframe: int | None = None):
-        self.name, self.kind, self.sequence, self.load = name, kind, sequence, load
-        self.label_dir, self.frame_names, self.seq_index, self.keyframe = label_dir, frame_names, seq_index, keyframe
+    tasks: list[WindowTask]
+    synthetic: bool
+    sequences: list | None = None
+    object_source: Any = None
 
 
-def spans(n: int, size: int) -> list[tuple[int, int]]:
-    """Non-overlapping window spans (plot_train.data.loaders.windows policy)."""
-    from plot_train.data.loaders.windows import window_spans
+def is_synthetic(args: argparse.Namespace) -> bool:
+    """--data is a synthetic world (``--layout synthetic``, or a folder holding world.json)."""
+    return args.layout == "synthetic" or (Path(args.data) / "world.json").is_file()
 
-    return window_spans(n, size, min_last=min(5, size))
+
+def plan_windows(args: argparse.Namespace, size: int) -> LabelPlan:
+    """The windows of ``args.layout`` over ``args.data`` (module docstring) with ``size`` frames."""
+    if is_synthetic(args):
+        return LabelPlan(synthetic_tasks(args, size), True)
+    if args.layout == "kitti-object":
+        source, raw, mapping = kitti_object_source(args, size)
+        indices = object_indices(args, len(source.mapping))
+        return LabelPlan(kitti_object_tasks(raw, mapping, indices, size), False, object_source=source)
+    seqs = open_real_sequences(args)
+    return LabelPlan(real_sequence_tasks(args, seqs, size), False, sequences=seqs)
 
 
 # ---------------------------------------------------------------------------------- synthetic world
-def synthetic_jobs(args: argparse.Namespace, size: int, out: Path) -> list[Job]:
-    """Jobs on a synthetic world (``plot-train synth`` output): raw sequences or its object layout."""
-    from plot_train.data.synthetic.loader import keyframe_window, list_sequences, load_truth, object_mapping
+def synthetic_tasks(args: argparse.Namespace, size: int) -> list[WindowTask]:
+    """Tasks on a synthetic world (``plot-train synth`` output): raw sequences or its object layout."""
+    from plot_train.data.synthetic.loader import object_mapping
 
     root = Path(args.data)
-    jobs = []
     if args.layout == "kitti-object":
-        for i in range(len(object_mapping(root))):
-            jobs.append(Job(f"object_{i:06d}", "keyframe", "object", (lambda i=i: keyframe_window(root, i, size)),
-                            out / "training" / "label_2", [f"{i:06d}"]))
-        return jobs
-    for s in list_sequences(root):
-        n = load_truth(root, s).frames
-        for wi, (a, b) in enumerate(spans(n, size)):
-            jobs.append(Job(f"{s}_{a:06d}", "sequence", s, (lambda s=s, a=a, b=b: _synthetic_window(root, s, a, b)),
-                            out / "sequences" / s / "label_2", [f"{t:06d}" for t in range(a, b)], wi))
-    return jobs
-
-
-def _synthetic_window(root, s, a, b):
-    from plot_train.data.frames import Window
-    from plot_train.data.synthetic.loader import load_synthetic_sequence
-
-    frames, _ = load_synthetic_sequence(root, s, list(range(a, b)))
-    return Window(s, frames)
+        ids = [f"{i:06d}" for i in range(len(object_mapping(root)))]
+        return list(synthetic_keyframe_tasks(root, ids, mode="keyframe", size=size).values())
+    return synthetic_sequence_tasks(root, size)
 
 
 # ---------------------------------------------------------------------------------- real sequences
-def open_real_sequences(args: argparse.Namespace) -> list:
-    """FrameSequences of a real layout (kitti-raw, kitti-tracking, kitti360, video) from the flags."""
-    from plot_train.data.loaders import open_sequences
-
+def _sequence_options(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """(split, loader keywords) of a real layout from the flags."""
     kwargs: dict[str, Any] = {}
     if args.layout == "video":
         if args.intrinsics is not None:
@@ -88,7 +92,14 @@ def open_real_sequences(args: argparse.Namespace) -> list:
     elif args.intrinsics is not None or args.k_file:
         raise SystemExit(f"plot-train label: --intrinsics / --k-file apply to --layout video; {args.layout} "
                          f"reads its calibration files")
-    split = args.split or "training"  # kitti360: "test" selects sequence 0010, anything else the train split
+    return args.split or "training", kwargs  # kitti360: "test" selects sequence 0010, else the train split
+
+
+def open_real_sequences(args: argparse.Namespace) -> list:
+    """FrameSequences of a real layout (kitti-raw, kitti-tracking, kitti360, video) from the flags."""
+    from plot_train.data.loaders import open_sequences
+
+    split, kwargs = _sequence_options(args)
     try:
         seqs = open_sequences(args.layout, args.data, sequences=args.sequences or None, split=split, **kwargs)
     except (FileNotFoundError, ValueError) as exc:
@@ -98,16 +109,11 @@ def open_real_sequences(args: argparse.Namespace) -> list:
     return seqs
 
 
-def sequence_jobs(seqs: list, size: int, out: Path) -> list[Job]:
-    """Non-overlapping windows of loaded FrameSequences; labels under OUT/<sequence>/label_2."""
-    jobs = []
-    for seq in seqs:
-        for wi, (a, b) in enumerate(spans(len(seq), size)):
-            ids = seq.frame_ids[a:b]
-            jobs.append(Job(f"{seq.name}_{ids[0]:06d}", "sequence", seq.name,
-                            (lambda seq=seq, a=a, b=b: seq.window(a, b)), out / seq.name / "label_2",
-                            [f"{t:06d}" for t in ids], wi))
-    return jobs
+def real_sequence_tasks(args: argparse.Namespace, seqs: list, size: int) -> list[WindowTask]:
+    """Non-overlapping windows of the opened sequences; labels under OUT/<sequence>/label_2."""
+    split, kwargs = _sequence_options(args)
+    refs = [SequenceRef(args.layout, str(args.data), seq.name, split, tuple(sorted(kwargs.items()))) for seq in seqs]
+    return sequence_tasks(seqs, refs, size)
 
 
 # ---------------------------------------------------------------------------------- real KITTI object
@@ -115,9 +121,10 @@ def _first_dir(cands: list[Path]) -> Path | None:
     return next((c for c in cands if c.is_dir()), None)
 
 
-def kitti_object_source(args: argparse.Namespace, size: int):
-    """KittiObjectAdjacent over --raw / --mapping (or the folders derived from --data, module docstring)."""
-    from plot_train.data.loaders.kitti_object import KittiObjectAdjacent
+def kitti_object_source(args: argparse.Namespace, size: int) -> tuple[Any, Path, Path]:
+    """(KittiObjectAdjacent, raw root, mapping folder) from --raw / --mapping (or the folders derived from
+    --data, module docstring)."""
+    from plot_train.plot import windows
 
     data = Path(args.data)
     raw = Path(args.raw) if args.raw else _first_dir([data / "raw", data / "raw_data", data / "kitti_raw"])
@@ -130,7 +137,7 @@ def kitti_object_source(args: argparse.Namespace, size: int):
         raise SystemExit(f"plot-train label: --layout kitti-object needs the devkit mapping: pass --mapping DIR "
                          f"(train_mapping.txt, train_rand.txt; not found under {data}/devkit/mapping or {data}/mapping)")
     try:
-        return KittiObjectAdjacent.from_mapping_dir(raw_root=raw, mapping_dir=mapping, size=size)
+        return windows.kitti_object_source(raw, mapping, size), raw, mapping
     except (FileNotFoundError, ValueError) as exc:
         raise SystemExit(f"plot-train label: kitti-object (--raw {raw} --mapping {mapping}): {exc}") from None
 
@@ -151,12 +158,6 @@ def object_indices(args: argparse.Namespace, n_mapped: int) -> list[int]:
     return [i for i in idx if 0 <= i < n_mapped]
 
 
-def kitti_object_jobs(source, indices: list[int], out: Path) -> list[Job]:
-    """One keyframe job per object frame; its labels go to OUT/training/label_2/NNNNNN.txt."""
-    return [Job(f"object_{i:06d}", "keyframe", "object", (lambda i=i: source.window(i)),
-                out / "training" / "label_2", [f"{i:06d}"]) for i in indices]
-
-
 def object_drives(source, indices: list[int]) -> list:
     """The raw drives (FrameSequences) the windows of ``indices`` read: for the lidar depth backend."""
     seen, out = set(), []
@@ -173,18 +174,19 @@ def object_drives(source, indices: list[int]) -> list:
 
 
 # ---------------------------------------------------------------------------------- video intrinsics
-def video_intrinsics(seqs: list, depth, depth_name: str, given: bool) -> str:
-    """Settle K of video sequences; returns the summary line saying where K came from.
+def video_intrinsics(seqs: list, depth, depth_name: str, given: bool) -> tuple[str, dict]:
+    """Settle K of video sequences: (the summary line saying where K came from, {sequence: estimated K}).
 
-    Given (--intrinsics / --k-file) wins; else a depth model that estimates K (unidepth, moge) sets
-    the median K of a few frames on every record (depth_models.estimate_sequence_intrinsics); else the
-    loader's stated default guess stays (f = 1.2 max(W, H), principal point at the centre).
+    Given (--intrinsics / --k-file) wins; else a depth model that estimates K (unidepth, moge) gives
+    the median K of a few frames (depth_models.estimate_sequence_intrinsics), which the caller sets on
+    the sequence's windows (plot_train.plot.windows.with_intrinsics); else the loader's stated
+    default guess stays (f = 1.2 max(W, H), principal point at the centre).
     """
     import numpy as np
 
     from plot_train.plot.command_backends import INTRINSICS_DEPTHS
 
-    lines = []
+    lines, estimated = [], {}
     for seq in seqs:
         src = seq.meta.get("intrinsics_source", "unknown")
         if given or depth_name not in INTRINSICS_DEPTHS:
@@ -196,10 +198,7 @@ def video_intrinsics(seqs: list, depth, depth_name: str, given: bool) -> str:
 
             n = len(seq)
             picks = sorted(set(np.linspace(0, n - 1, min(5, n)).round().astype(int).tolist()))
-            K = estimate_sequence_intrinsics(depth, seq.frames(picks))
-            for r in seq.records:
-                r.K = K.copy()
-            seq.meta["intrinsics_source"] = f"estimated:{depth_name}"
+            K = estimated[seq.name] = estimate_sequence_intrinsics(depth, seq.frames(picks))
             how = f"estimated by --depth {depth_name} (median of {len(picks)} frames)"
         lines.append(f"{seq.name}: fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} cx {K[0, 2]:.1f} cy {K[1, 2]:.1f}, {how}")
-    return "; ".join(lines)
+    return "; ".join(lines), estimated

@@ -1,4 +1,4 @@
-"""The PseudoLabelDataset and its label cache: PLOT labels made on the fly for detector training."""
+"""The PLOT label source: PLOT labels made on the fly (or read from the label cache) for detector training."""
 
 from __future__ import annotations
 

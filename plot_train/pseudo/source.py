@@ -1,15 +1,22 @@
 """PLOT labels as a detector label source: frame id -> KITTI objects, made on the fly or cached.
 
 :class:`PlotLabelSource` is what :class:`plot_train.train.kitti_dataset.KittiDetectionDataset`
-calls for each training frame (``label_source(frame_id)``). On a cache hit it reads the window's
-entry; on a miss it builds the window, runs the perception backends and the PLOT labeler
-(:func:`plot_train.plot.pipeline.label_window`) and stores the whole window, so the other
-keyframes of that window are hits. It is picklable: perception backends are built lazily, once
-per process, so it works inside DataLoader workers and DDP ranks, which all share one cache
-folder (see :mod:`plot_train.pseudo.cache` for the locking and torn-entry rules).
+calls for each training frame (``label_source(frame_id)``); with it, that data set is the pseudo-
+labeled data set of the design (samples and targets of PLOT labels). Each frame id maps to the
+:class:`plot_train.plot.windows.WindowTask` that labels it. On a cache hit the source reads the
+window's entry (:class:`plot_train.plot.label_store.LabelCacheStore`); on a miss it loads the
+window, runs the perception backends and the PLOT labeler (:func:`plot_train.plot.sequence.label_task`)
+and stores the whole window, so the other keyframes of that window are hits. It is picklable:
+perception backends are built lazily, once per process, so it works inside DataLoader workers and
+DDP ranks, which all share one cache folder (see :mod:`plot_train.plot.label_cache` for the
+locking and torn-entry rules).
 
 With ``labels_dir`` (the output of ``plot-train label``), frames are read from those files
-instead: pre-labeling and labeling on the fly give the same data (a test checks it).
+instead (:class:`plot_train.plot.label_store.KittiFolderStore`): pre-labeling and labeling on the
+fly give the same data (a test checks it).
+
+:class:`LabelSource` is the protocol training depends on: any object with ``__call__(frame_id)``
+and ``prefetch()`` serves.
 """
 
 from __future__ import annotations
@@ -19,12 +26,12 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.pseudo.cache import LabelCache, cache_key
-from plot_train.pseudo.serialize import body_frame_objects, labels_to_body
-from plot_train.pseudo.windows import WindowSpec
+from plot_train.plot.label_cache import LabelCache
+from plot_train.plot.label_store import LabelCacheStore, body_frame_objects
+from plot_train.plot.windows import WINDOW_MODES, WindowTask
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +41,7 @@ class PseudoSettings:
     """The ``pseudo:`` section of a training config.
 
     ``cache``: the label-cache folder shared by all workers / ranks / shards;
-    ``window_mode``: ``sequence`` | ``keyframe`` (see :mod:`plot_train.pseudo.windows`);
+    ``window_mode``: ``sequence`` | ``keyframe`` (see :func:`plot_train.plot.windows.synthetic_keyframe_tasks`);
     ``window``: frames per window (the paper: 20);
     ``plot``: :class:`plot_train.plot.config.PlotConfig` overrides;
     ``perception``: keyword arguments of :func:`plot_train.perception.registry.build_perception`
@@ -61,8 +68,6 @@ class PseudoSettings:
         if unknown:
             raise ValueError(f"unknown key(s) in {where}: {', '.join(unknown)} (known: {', '.join(sorted(known))})")
         s = PseudoSettings(**values)
-        from plot_train.pseudo.windows import WINDOW_MODES
-
         if s.window_mode not in WINDOW_MODES:
             raise ValueError(f"{where}.window_mode = {s.window_mode!r}: expected one of {WINDOW_MODES}")
         if int(s.window) < 1:
@@ -70,14 +75,24 @@ class PseudoSettings:
         return s
 
 
+@runtime_checkable
+class LabelSource(Protocol):
+    """What training reads labels through: frame id -> KITTI objects, and label everything up front."""
+
+    def __call__(self, frame_id: str) -> list[KittiObject]: ...
+
+    def prefetch(self, progress: bool = True) -> dict[str, Any]: ...
+
+
 class PlotLabelSource:
     """Callable ``frame_id -> list[KittiObject]`` over PLOT labels of the frame's window.
 
-    ``specs`` maps each frame id to its :class:`WindowSpec`; ``plot_config`` is a plain dict of
-    PlotConfig values; ``perception`` the keyword arguments of ``build_perception``.
+    ``specs`` maps each frame id to the :class:`WindowTask` that labels it (its ``keyframe`` is the
+    frame); ``plot_config`` is a plain dict of PlotConfig values; ``perception`` the keyword arguments
+    of ``build_perception``.
     """
 
-    def __init__(self, *, specs: dict[str, WindowSpec], cache_dir: str | os.PathLike, plot_config: dict,
+    def __init__(self, *, specs: dict[str, WindowTask], cache_dir: str | os.PathLike, plot_config: dict,
                  perception: dict, labels_dir: str | os.PathLike | None = None) -> None:
         from plot_train.plot.config import PlotConfig
 
@@ -107,7 +122,7 @@ class PlotLabelSource:
             from plot_train.perception.registry import build_perception
 
             kwargs = dict(self.perception_kwargs)
-            roots = {s.root for s in self.specs.values() if s.layout == "synthetic"}
+            roots = {s.source.root for s in self.specs.values() if s.identity()["layout"] == "synthetic"}
             if roots and "world" not in kwargs:
                 if len(roots) > 1:
                     raise ValueError(f"one label source spans several synthetic worlds: {sorted(roots)}")
@@ -118,26 +133,29 @@ class PlotLabelSource:
     def backends_identity(self) -> dict:
         return self.perception().identity()
 
-    def key_of(self, spec: WindowSpec) -> str:
-        return cache_key(spec.identity(), self.plot_config, self.backends_identity())
+    def store(self) -> LabelCacheStore:
+        """The label-cache store of this source's config and backends."""
+        return LabelCacheStore(self.cache, self.plot_config, self.backends_identity())
 
-    def window_body(self, spec: WindowSpec) -> tuple[dict, bool]:
+    def key_of(self, spec: WindowTask) -> str:
+        return self.store().key(spec)
+
+    def window_body(self, spec: WindowTask) -> tuple[dict, bool]:
         """The cache body of ``spec``'s window (labeled now on a miss) and whether it was a hit."""
 
-        def compute() -> dict:
+        def label():
             from plot_train.plot.config import PlotConfig
-            from plot_train.plot.pipeline import label_window
+            from plot_train.plot.sequence import label_task
 
             t0 = time.perf_counter()
-            window = spec.load()
-            labels = label_window(window, self.perception(), PlotConfig.from_dict(self.plot_config))
+            labeled = label_task(spec, self.perception(), PlotConfig.from_dict(self.plot_config), with_link=False)
             seconds = time.perf_counter() - t0
             self.seconds_labeling += seconds
             log.info("PLOT labeled window %s %d-%d in %.1f s (pid %d)", spec.sequence, spec.start, spec.stop - 1,
                      seconds, os.getpid())
-            return labels_to_body(labels, spec.identity())
+            return labeled
 
-        return self.cache.get_or_compute(self.key_of(spec), compute)
+        return self.store().get_or_label(spec, label)
 
     def __call__(self, frame_id: str) -> list[KittiObject]:
         spec = self.specs.get(frame_id)
@@ -152,7 +170,7 @@ class PlotLabelSource:
 
     def prefetch(self, progress: bool = True) -> dict[str, Any]:
         """Label every window of ``specs`` now (each once); returns counts for a summary table."""
-        unique: dict[tuple, WindowSpec] = {}
+        unique: dict[tuple, WindowTask] = {}
         for s in self.specs.values():
             unique.setdefault(tuple(sorted(s.identity().items())), s)
         hits = misses = 0
@@ -185,7 +203,7 @@ def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: di
     ``cfg`` is the training config (its ``pseudo`` section is read when ``pseudo`` is None).
     """
     from plot_train.data.kitti.splits import read_split
-    from plot_train.pseudo.windows import synthetic_keyframe_specs, synthetic_world_root
+    from plot_train.plot.windows import synthetic_keyframe_tasks
 
     if pseudo is None:
         pseudo = getattr(cfg, "pseudo", None)
@@ -197,9 +215,18 @@ def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: di
         raise ValueError(
             f"{root}: --pseudo plot labels the synthetic world's object layout (WORLD/object/training); "
             "for KITTI, label the raw drives with `plot-train label --layout kitti-object` and train with --pseudo DIR")
-    specs = synthetic_keyframe_specs(world, ids, mode=settings.window_mode, size=settings.window)
+    specs = synthetic_keyframe_tasks(world, ids, mode=settings.window_mode, size=settings.window)
     log.info("PLOT label source: %d frames in %d windows, cache %s", len(ids),
              len({tuple(sorted(s.identity().items())) for s in specs.values()}), settings.cache or world / "label_cache")
     cache = settings.cache if settings.cache is not None else str(world / "label_cache")
     return PlotLabelSource(specs=specs, cache_dir=cache, plot_config=settings.plot,
                            perception=settings.perception, labels_dir=settings.labels_dir)
+
+
+def synthetic_world_root(object_training_dir: str | Path) -> Path | None:
+    """The world folder of a synthetic object layout ``WORLD/object/training`` (None otherwise)."""
+    p = Path(object_training_dir).resolve()
+    world = p.parent.parent
+    if p.name == "training" and p.parent.name == "object" and (world / "sequences").is_dir():
+        return world
+    return None

@@ -33,14 +33,8 @@ class KittiDataModule(L.LightningDataModule):
 
     def setup(self, stage: str | None = None) -> None:
         if stage in (None, "fit") and self.train_dataset is None:
+            # any label source serves (pseudo.source.LabelSource: PLOT labels made per window or cached)
             self.train_dataset = self._dataset(self.cfg.data.train_split, True, self.train_label_source)
-            from plot_train.pseudo.source import PlotLabelSource
-
-            if isinstance(self.train_label_source, PlotLabelSource):
-                from plot_train.pseudo.dataset import PseudoLabelDataset
-
-                # PLOT labels made on the fly per window (or read from the shared cache)
-                self.train_dataset = PseudoLabelDataset(self.train_dataset, self.train_label_source)
         if stage in (None, "fit", "validate", "predict") and self.val_dataset is None:
             self.val_dataset = self._dataset(self.cfg.data.val_split, False, self.val_label_source)
 

@@ -98,7 +98,7 @@ def merge_window(frames: dict[str, tuple[list[KittiObject], list[list[str]], lis
 def merge_predictions(source: PlotLabelSource, predictions: dict[str, list[KittiObject]],
                       rule: MergeRule = MergeRule()) -> tuple[dict[str, list[KittiObject]], MergeStats]:
     """Merged labels of every training keyframe of ``source`` (module docstring), and counts."""
-    from plot_train.pseudo.serialize import body_frame_objects
+    from plot_train.plot.label_store import body_frame_objects
 
     by_window: dict[tuple, list[str]] = {}
     for fid, spec in source.specs.items():

@@ -61,3 +61,13 @@ def test_open_sequences_and_window_errors(tmp_path):
         seq.window(2, 5)
     with pytest.raises(KeyError, match="no frame 7"):
         seq.position_of(7)
+
+
+def test_sequence_spans_is_the_one_policy_of_label_and_training():
+    from plot_train.plot.windows import sequence_spans
+
+    assert sequence_spans(45, 20) == [(0, 20), (20, 40), (40, 45)]  # a 5-frame rest is kept
+    assert sequence_spans(44, 20) == [(0, 20), (20, 44)]  # a 4-frame rest is merged
+    # a window shorter than 5 frames: the shortest kept rest is the window size itself
+    assert sequence_spans(7, 3) == [(0, 3), (3, 7)]
+    assert sequence_spans(9, 3) == [(0, 3), (3, 6), (6, 9)]

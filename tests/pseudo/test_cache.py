@@ -6,7 +6,7 @@ import multiprocessing as mp
 import time
 from pathlib import Path
 
-from plot_train.pseudo.cache import LabelCache, cache_key
+from plot_train.plot.label_cache import LabelCache, cache_key
 
 WINDOW = {"dataset": "synthetic", "sequence": "0001", "frames": list(range(20))}
 CONFIG = {"window": 20, "hungarian_iou": 0.4}

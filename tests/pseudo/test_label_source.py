@@ -1,4 +1,4 @@
-"""The PLOT label source behind PseudoLabelDataset, on a tiny synthetic world.
+"""The PLOT label source (the training data set's labels), on a tiny synthetic world.
 
 - a cache miss labels the window once, every other keyframe of that window is a hit;
 - labels on the fly equal the labels `plot-train label` writes for the same windows;
@@ -18,8 +18,8 @@ from plot_train.data.kitti.labels import format_label_line, read_label_file
 from plot_train.data.kitti.splits import read_split
 from plot_train.data.synthetic.config import WorldConfig
 from plot_train.data.synthetic.writer import write_world
+from plot_train.plot.windows import synthetic_keyframe_tasks
 from plot_train.pseudo.source import build_label_source
-from plot_train.pseudo.windows import synthetic_keyframe_specs
 
 TINY = dict(width=416, height=128, frames=32, n_objects=6, keyframe_stride=3, threads=1)
 PERCEPTION = {"segmenter": "sim", "depth": "sim", "tracker": "sim",
@@ -40,12 +40,12 @@ def _lines(objs) -> list[str]:
 
 def test_specs_share_sequence_windows(world: Path):
     ids = read_split(world / "object" / "training", "trainval")
-    specs = synthetic_keyframe_specs(world, ids, mode="sequence", size=20)
+    specs = synthetic_keyframe_tasks(world, ids, mode="sequence", size=20)
     windows = {(s.sequence, s.start, s.stop) for s in specs.values()}
     # 32 frames = windows [0, 20) and [20, 32); keyframes of one window share it
     assert windows <= {("0000", 0, 20), ("0000", 20, 32)} and len(windows) < len(ids)
     assert all(s.start <= s.keyframe < s.stop for s in specs.values())
-    centred = synthetic_keyframe_specs(world, ids, mode="keyframe", size=5)
+    centred = synthetic_keyframe_tasks(world, ids, mode="keyframe", size=5)
     for s in centred.values():
         assert s.stop - s.start == 5 and s.start <= s.keyframe < s.stop
 
@@ -76,8 +76,12 @@ def test_miss_then_hits_and_config_change_relabels(world: Path, tmp_path: Path):
 
 
 def test_pickled_source_labels_the_same(world: Path, tmp_path: Path):
+    from plot_train.pseudo.source import LabelSource
+
     pseudo = {"cache": str(tmp_path / "cache"), "perception": PERCEPTION}
     src = build_label_source(None, world / "object" / "training", "trainval", pseudo)
+    assert isinstance(src, LabelSource)  # what training depends on
+    assert not isinstance(lambda fid: [], LabelSource)  # a plain callable has no prefetch
     fid = sorted(src.specs)[0]
     before = _lines(src(fid))
     clone = pickle.loads(pickle.dumps(src))
@@ -114,10 +118,10 @@ def test_rewritten_world_gets_new_window_keys(world: Path, tmp_path: Path):
     copy = tmp_path / "world"
     shutil.copytree(world, copy)
     ids = read_split(copy / "object" / "training", "trainval")
-    before = synthetic_keyframe_specs(copy, ids)
-    assert synthetic_keyframe_specs(copy, ids) == before  # same files, same keys
+    before = synthetic_keyframe_tasks(copy, ids)
+    assert synthetic_keyframe_tasks(copy, ids) == before  # same files, same keys
     meta = json.loads((copy / "world.json").read_text())
     meta["seed"] += 1  # as if `plot-train synth` rewrote the folder with another seed
     (copy / "world.json").write_text(json.dumps(meta))
-    after = synthetic_keyframe_specs(copy, ids)
+    after = synthetic_keyframe_tasks(copy, ids)
     assert all(before[f].identity() != after[f].identity() for f in ids)

@@ -1,4 +1,5 @@
-"""The label cache shared by DataLoader workers and DDP ranks (and by every training run on the same data).
+"""The label cache shared by DataLoader workers, DDP ranks and labeling workers (and by every run on
+the same data); :class:`plot_train.plot.label_store.LabelCacheStore` writes windows into it.
 
 One entry per labeled window, named by a content key (see :func:`cache_key`): the window's
 identity, the labeler configuration and the perception backends' identities. A changed config or

@@ -1,0 +1,218 @@
+"""Labeling a sequence window by window, and chaining the windows' poses into one sequence.
+
+One path for ``plot-train label``, the training label source and the tools:
+
+    label_task(task, perception, config)   a WindowTask -> LabeledWindow: its Window, the PLOT labels
+                                           (:func:`plot_train.plot.pipeline.label_window`) and, for a
+                                           later window of a sequence, its link to the previous one
+    link_windows(prev_last, first, ...)    that link: one 2-frame camera registration, the previous
+                                           window's last frame -> this window's first
+    chain_windows(finished)                a sequence's finished windows -> poses (cam_t -> cam of the
+                                           sequence's first frame) and tracking lines with track ids
+                                           made unique across windows
+    assemble_sequence(store, seq, tasks)   read the finished prefix of a sequence from a KITTI-folder
+                                           store, chain it, write poses.txt and the tracking file
+    WindowWorker / WorkerFactory           label one task and write it through a label store: the
+                                           worker of :mod:`plot_train.plot.engine`
+
+Windows are labeled independently; only ``link_windows`` looks across a window boundary, and it loads
+the frame it needs through the task (:meth:`WindowTask.load_previous_last_frame`), so windows can be
+labeled in any order and in any process.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from plot_train.data.frames import Frame, Window
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.plot.config import PlotConfig
+from plot_train.plot.pipeline import WindowLabels, label_window
+from plot_train.plot.windows import WindowTask
+
+
+@dataclass
+class LabeledWindow:
+    """A labeled window task: the decoded window, its labels and ``link_to_previous``, the (4, 4)
+    camera of this window's first frame -> camera of the previous window's last frame (metres;
+    None for a first window, a keyframe window, or a registration that failed)."""
+
+    window: Window
+    labels: WindowLabels
+    link_to_previous: np.ndarray | None = None
+
+    @property
+    def keyframe_index(self) -> int:
+        """Index into the window of the keyframe (0 when the window marks none)."""
+        return int(self.window.keyframe if self.window.keyframe is not None else 0)
+
+
+def link_windows(prev_last: Frame, first: Frame, perception, cfg: PlotConfig) -> np.ndarray | None:
+    """cam(first of this window) -> cam(last of previous window) by a 2-frame camera registration."""
+    from plot_train.data.frames import Window
+    from plot_train.plot.camera_motion import estimate_camera_motion
+    from plot_train.plot.pipeline import depths_for_tracks, run_perception
+
+    wp = run_perception(Window(first.key[0], [prev_last, first]), perception, cfg.replace(object_points=1))
+    g = wp.grounding
+    cm = estimate_camera_motion(g.tracks.tracks[:, g.background], g.tracks.visibility[:, g.background],
+                                depths_for_tracks(wp.depths),
+                                first.K, visibility_threshold=0.0, max_depth=cfg.background_max_depth,
+                                with_scale=cfg.with_scale, threshold=cfg.camera_ransac_threshold,
+                                iterations=cfg.camera_ransac_iterations, min_common=cfg.camera_min_common,
+                                seed=cfg.seed)
+    return cm.cam_to_ref[1] if cm.ok[1] else None
+
+
+def label_task(task: WindowTask, perception, config: PlotConfig, *, with_link: bool = True,
+               return_clouds: bool = False, return_tracks: bool = False) -> LabeledWindow:
+    """Load and label one window; ``with_link`` also registers a later sequence window to the one before.
+
+    ``return_clouds`` / ``return_tracks`` keep the fused clouds / the tracker's point tracks on the
+    labels (:func:`plot_train.plot.pipeline.label_window`). Never raises on bad frames (label_window's
+    rule); a window that cannot be loaded raises (the caller counts it as failed).
+    """
+    window = task.load()
+    labels = label_window(window, perception, config, return_clouds=return_clouds, return_tracks=return_tracks)
+    link = None
+    if with_link and task.links_to_previous() and window.frames:
+        link = link_windows(task.load_previous_last_frame(), window.frames[0], perception, config)
+    return LabeledWindow(window, labels, link)
+
+
+# ---------------------------------------------------------------------------------- sequences
+@dataclass
+class FinishedWindow:
+    """What a sequence's pose and tracking files need of one finished window.
+
+    ``cam_to_ref`` (T, 4, 4): camera of window frame t -> camera of the window's first frame;
+    ``link_to_previous`` as :class:`LabeledWindow`'s; ``n_tracks``: track ids of the window are
+    below it; ``frames``: per window frame, (frame number, [(track id in the window, object)]).
+    """
+
+    cam_to_ref: np.ndarray
+    link_to_previous: np.ndarray | None
+    n_tracks: int
+    frames: list[tuple[int, list[tuple[int, KittiObject]]]]
+
+
+def chain_windows(windows: list[FinishedWindow]) -> tuple[np.ndarray, dict[int, list[tuple[int, KittiObject]]]]:
+    """Poses (N, 4, 4), cam_t -> cam of the first window's first frame, of consecutive windows, and
+    {frame number: [(track id, object)]} with each window's ids offset past the previous windows'.
+
+    A window whose link failed (None) is chained with the identity: its first camera is taken to be
+    the previous window's last one.
+    """
+    poses: list[np.ndarray] = []
+    lines = []
+    T_prev_last = np.eye(4)  # first camera of the sequence <- last camera of the previous window
+    id_offset = 0
+    for w in windows:
+        link = w.link_to_previous if w.link_to_previous is not None else np.eye(4)
+        base = T_prev_last @ link if poses else np.eye(4)
+        for t, (frame, objects) in enumerate(w.frames):
+            poses.append(base @ w.cam_to_ref[t])
+            for tid, o in objects:
+                lines.append((frame, tid + id_offset, o))
+        T_prev_last = poses[-1]
+        id_offset += w.n_tracks + 1
+    by_frame: dict[int, list[tuple[int, KittiObject]]] = {}
+    for f, tid, o in lines:
+        by_frame.setdefault(f, []).append((tid, o))
+    return np.array(poses), by_frame
+
+
+def assemble_sequence(store, sequence: str, tasks: list[WindowTask]) -> int:
+    """Write ``sequence``'s poses and tracking file from the finished prefix of its windows in ``store``
+    (a :class:`plot_train.plot.label_store.KittiFolderStore`); returns the number of frames chained.
+
+    Only a contiguous prefix of windows can be chained to the first camera: a window not finished
+    yet (another shard's, a failed one) ends the chain.
+    """
+    finished = []
+    for task in sorted((t for t in tasks if t.sequence == sequence and t.kind == "sequence"),
+                       key=lambda t: t.seq_index):
+        w = store.read_finished(task)
+        if w is None:
+            break
+        finished.append(w)
+    poses, by_frame = chain_windows(finished)
+    if len(poses):
+        store.write_sequence(sequence, poses, by_frame)
+    return len(poses)
+
+
+# ---------------------------------------------------------------------------------- workers
+def log_reasons(labels: WindowLabels) -> list[str]:
+    """The reasons a window's log gives (one per line after the header; the text before ':')."""
+    return [line.split(":")[0][:60] for line in labels.log[1:]]
+
+
+def save_window_pictures(out: Path, task: WindowTask, labeled: LabeledWindow) -> None:
+    """OUT/pictures/<window>_bev.png, <window>_frameTT.png (the keyframe, else the middle frame) and
+    OUT/clouds/<window>_<track>.ply."""
+    from plot_train.plot.viz import draw_boxes_on_frame, save_bev, save_clouds_ply
+
+    labels, window = labeled.labels, labeled.window
+    save_bev(out / "pictures" / f"{task.name}_bev.png", labels)
+    t = labeled.keyframe_index if task.kind == "keyframe" else len(window.frames) // 2
+    draw_boxes_on_frame(out / "pictures" / f"{task.name}_frame{t:02d}.png", window.frames[t], labels.objects[t],
+                        labels.track_ids[t])
+    save_clouds_ply(out / "clouds", task.name, labels)
+
+
+class WindowWorker:
+    """Labels one window task and writes it through ``store``; returns the engine's summary dict.
+
+    ``pictures``: the output folder to draw pictures and PLY clouds into (None: none);
+    ``keep_tracks``: keep the point tracks for the store (``--segmenter none`` writes them).
+    """
+
+    def __init__(self, perception, config: PlotConfig, store, *, pictures: Path | None = None,
+                 keep_tracks: bool = False) -> None:
+        self.perception, self.config, self.store = perception, config, store
+        self.pictures, self.keep_tracks = pictures, keep_tracks
+
+    def __call__(self, task: WindowTask) -> dict[str, Any]:
+        t0 = time.perf_counter()
+        labeled = label_task(task, self.perception, self.config, return_clouds=self.pictures is not None,
+                             return_tracks=self.keep_tracks)
+        if self.pictures is not None:
+            save_window_pictures(self.pictures, task, labeled)
+        objects = self.store.write_window(task, labeled)
+        return {"window": task.name, "frames": len(labeled.window.frames), "objects": int(objects),
+                "reasons": log_reasons(labeled.labels), "seconds": time.perf_counter() - t0}
+
+
+@dataclass
+class WorkerFactory:
+    """``make_worker`` of :mod:`plot_train.plot.engine`: builds a :class:`WindowWorker` where it is called.
+
+    ``perception_kwargs``: keywords of :func:`plot_train.perception.registry.build_perception`
+    (backend names, options, weights, device, world, sequences); ``perception``: backends already
+    built in this process, reused instead (dropped when the factory is pickled, so each worker
+    process builds its own).
+    """
+
+    perception_kwargs: dict
+    config: PlotConfig
+    store: Any
+    pictures: Path | None = None
+    keep_tracks: bool = False
+    perception: Any = None
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "perception": None}
+
+    def __call__(self) -> WindowWorker:
+        perception = self.perception
+        if perception is None:
+            from plot_train.perception.registry import build_perception
+
+            perception = build_perception(**self.perception_kwargs)
+        return WindowWorker(perception, self.config, self.store, pictures=self.pictures, keep_tracks=self.keep_tracks)
