@@ -172,7 +172,7 @@ def run(args: argparse.Namespace) -> int:
     from plot_train.plot.command_layouts import is_synthetic, plan_windows, video_intrinsics
     from plot_train.plot.engine import SerialEngine
     from plot_train.plot.label_store import KittiFolderStore
-    from plot_train.plot.sequence import WorkerFactory, assemble_sequence
+    from plot_train.plot.sequence import WindowPictures, WorkerFactory, assemble_sequence
     from plot_train.plot.windows import with_intrinsics
     from plot_train.report import Report
 
@@ -205,8 +205,10 @@ def run(args: argparse.Namespace) -> int:
     todo = [t for t in mine if not store.done(t)]
     no_detector = perception.segmenter is None
     tally = _Tally(skipped=len(mine) - len(todo), todo=len(todo))
-    SerialEngine().run(todo, WorkerFactory(build_kw, cfg, store, pictures=out if args.pictures else None,
-                                           keep_tracks=no_detector, perception=perception), tally)
+    hooks = [WindowPictures(out)] if args.pictures else []
+    make_worker = WorkerFactory(build_kw, cfg, store, hooks=tuple(hooks), return_clouds=args.pictures,
+                                keep_tracks=no_detector, perception=perception)
+    SerialEngine().run(todo, make_worker, tally)
     tally.bar.close()
     t1 = time.perf_counter()
     for seq in sorted({t.sequence for t in mine if t.kind == "sequence"}):

@@ -12,8 +12,9 @@ One path for ``plot-train label``, the training label source and the tools:
                                            made unique across windows
     assemble_sequence(store, seq, tasks)   read the finished prefix of a sequence from a KITTI-folder
                                            store, chain it, write poses.txt and the tracking file
-    WindowWorker / WorkerFactory           label one task and write it through a label store: the
-                                           worker of :mod:`plot_train.plot.engine`
+    WindowWorker / WorkerFactory           label one task, run its hooks (WindowPictures, ...) and
+                                           write it through a label store: the worker of
+                                           :mod:`plot_train.plot.engine`
 
 Windows are labeled independently; only ``link_windows`` looks across a window boundary, and it loads
 the frame it needs through the task (:meth:`WindowTask.load_previous_last_frame`), so windows can be
@@ -23,6 +24,7 @@ labeled in any order and in any process.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -153,37 +155,47 @@ def log_reasons(labels: WindowLabels) -> list[str]:
     return [line.split(":")[0][:60] for line in labels.log[1:]]
 
 
-def save_window_pictures(out: Path, task: WindowTask, labeled: LabeledWindow) -> None:
-    """OUT/pictures/<window>_bev.png, <window>_frameTT.png (the keyframe, else the middle frame) and
-    OUT/clouds/<window>_<track>.ply."""
-    from plot_train.plot.viz import draw_boxes_on_frame, save_bev, save_clouds_ply
+class WindowPictures:
+    """A worker hook: OUT/pictures/<window>_bev.png, <window>_frameTT.png (the keyframe, else the
+    middle frame) and OUT/clouds/<window>_<track>.ply (the worker must return clouds)."""
 
-    labels, window = labeled.labels, labeled.window
-    save_bev(out / "pictures" / f"{task.name}_bev.png", labels)
-    t = labeled.keyframe_index if task.kind == "keyframe" else len(window.frames) // 2
-    draw_boxes_on_frame(out / "pictures" / f"{task.name}_frame{t:02d}.png", window.frames[t], labels.objects[t],
-                        labels.track_ids[t])
-    save_clouds_ply(out / "clouds", task.name, labels)
+    def __init__(self, out: str | Path) -> None:
+        self.out = Path(out)
+
+    def __call__(self, task: WindowTask, labeled: LabeledWindow) -> None:
+        from plot_train.plot.viz import draw_boxes_on_frame, save_bev, save_clouds_ply
+
+        labels, window = labeled.labels, labeled.window
+        save_bev(self.out / "pictures" / f"{task.name}_bev.png", labels)
+        t = labeled.keyframe_index if task.kind == "keyframe" else len(window.frames) // 2
+        draw_boxes_on_frame(self.out / "pictures" / f"{task.name}_frame{t:02d}.png", window.frames[t],
+                            labels.objects[t], labels.track_ids[t])
+        save_clouds_ply(self.out / "clouds", task.name, labels)
+
+
+Hook = Callable[[WindowTask, LabeledWindow], None]
 
 
 class WindowWorker:
     """Labels one window task and writes it through ``store``; returns the engine's summary dict.
 
-    ``pictures``: the output folder to draw pictures and PLY clouds into (None: none);
-    ``keep_tracks``: keep the point tracks for the store (``--segmenter none`` writes them).
+    ``hooks``: callables ``hook(task, labeled)`` run on each labeled window before the store writes
+    it (pictures, recordings), so a finished window has had them all; ``return_clouds`` /
+    ``keep_tracks``: keep the fused clouds (pictures need them) / the point tracks (the store writes
+    them: ``--segmenter none``).
     """
 
-    def __init__(self, perception, config: PlotConfig, store, *, pictures: Path | None = None,
-                 keep_tracks: bool = False) -> None:
-        self.perception, self.config, self.store = perception, config, store
-        self.pictures, self.keep_tracks = pictures, keep_tracks
+    def __init__(self, perception, config: PlotConfig, store, *, hooks: tuple[Hook, ...] = (),
+                 return_clouds: bool = False, keep_tracks: bool = False) -> None:
+        self.perception, self.config, self.store, self.hooks = perception, config, store, tuple(hooks)
+        self.return_clouds, self.keep_tracks = return_clouds, keep_tracks
 
     def __call__(self, task: WindowTask) -> dict[str, Any]:
         t0 = time.perf_counter()
-        labeled = label_task(task, self.perception, self.config, return_clouds=self.pictures is not None,
+        labeled = label_task(task, self.perception, self.config, return_clouds=self.return_clouds,
                              return_tracks=self.keep_tracks)
-        if self.pictures is not None:
-            save_window_pictures(self.pictures, task, labeled)
+        for hook in self.hooks:
+            hook(task, labeled)
         objects = self.store.write_window(task, labeled)
         return {"window": task.name, "frames": len(labeled.window.frames), "objects": int(objects),
                 "reasons": log_reasons(labeled.labels), "seconds": time.perf_counter() - t0}
@@ -196,13 +208,14 @@ class WorkerFactory:
     ``perception_kwargs``: keywords of :func:`plot_train.perception.registry.build_perception`
     (backend names, options, weights, device, world, sequences); ``perception``: backends already
     built in this process, reused instead (dropped when the factory is pickled, so each worker
-    process builds its own).
+    process builds its own); the rest as :class:`WindowWorker`'s (hooks must pickle too).
     """
 
     perception_kwargs: dict
     config: PlotConfig
     store: Any
-    pictures: Path | None = None
+    hooks: tuple[Hook, ...] = ()
+    return_clouds: bool = False
     keep_tracks: bool = False
     perception: Any = None
 
@@ -215,4 +228,5 @@ class WorkerFactory:
             from plot_train.perception.registry import build_perception
 
             perception = build_perception(**self.perception_kwargs)
-        return WindowWorker(perception, self.config, self.store, pictures=self.pictures, keep_tracks=self.keep_tracks)
+        return WindowWorker(perception, self.config, self.store, hooks=self.hooks, return_clouds=self.return_clouds,
+                            keep_tracks=self.keep_tracks)
