@@ -132,17 +132,17 @@ class Perceived:
 def perceive(seq, perception, cfg, *, window: int | None = None, chain: bool = True) -> Perceived:
     """Run the labeler's perception over ``seq`` (a loaders FrameSequence) window by window.
 
-    Mirrors ``plot-train label``: ``window_spans(len(seq), size, min_last=min(5, size))`` windows and
+    Mirrors ``plot-train label``: ``plot_train.plot.windows.sequence_spans(len(seq), size)`` windows and
     ``run_perception`` per window; with ``chain``, also the perception of the 2-frame window
     (previous window's last frame, this window's first) that ``plot_train.plot.pipeline.window_link``
     registers (object_points=1), for the "stage" mode of :func:`camera_motion`.
     """
     from plot_train.data.frames import Window
-    from plot_train.data.loaders.windows import window_spans
     from plot_train.plot.pipeline import run_perception
+    from plot_train.plot.windows import sequence_spans
 
     size = int(window or cfg.window)
-    spans = window_spans(len(seq), size, min_last=min(5, size))
+    spans = sequence_spans(len(seq), size)
     wins, wps, links = [], [], []
     t_perc = t_link = 0.0
     prev_last = None
