@@ -4,6 +4,8 @@
                      --out DIR [--backend sim|flow] [--segmenter S --depth D --tracker T --weights DIR]
                      [--boxes PATH [--boxes-format kitti|mot] [--boxes-class Car]] [--config FILE]
                      [--frames N] [--shard i/N] [--pictures] [--limit K]
+                     [--engine serial|ray [--address auto|HOST:PORT] [--workers N] [--gpus-per-worker G]
+                      [--cpus-per-worker C]]
 
 Backends: see plot_train/plot/command_backends.py for the precedence of --segmenter / --depth /
 --tracker, the --backend shorthand (sim: all sim; flow: sim segmenter + depth and the flow tracker on a
@@ -27,6 +29,10 @@ Outputs (label files mirror the input's ground truth so ``plot-train evaluate`` 
     OUT/report.md            configuration, backends, intrinsics, the closing summary table, timings.
     --pictures: OUT/pictures/<window>_bev.png, <window>_frame.png, OUT/clouds/<window>_<track>.ply
 
+Engines: each window is a WindowTask labeled and written by a WindowWorker (label files, sidecars, tracks,
+pictures, the marker last); --engine serial (default) runs them here in order, --engine ray on a pool of
+Ray actors with the same bytes out (plot_train/plot/engine_ray.py, docs/label_at_scale.md).
+
 Windows: --frames (default the config's 20) non-overlapping frames per window on sequences;
 poses of later windows are chained to the sequence's first camera by one extra 2-frame camera
 registration between consecutive windows (its last frame -> the next window's first).
@@ -35,9 +41,11 @@ registration between consecutive windows (its last frame -> the next window's fi
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from plot_train.plot.command_layouts import Job as _Job
@@ -49,6 +57,7 @@ BACKENDS = ("sim", "flow")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plot-train label`` (cheap: no heavy imports)."""
     from plot_train.perception.registry import add_perception_arguments
+    from plot_train.plot.engine_ray import add_engine_arguments
 
     parser.add_argument("--data", required=True, help="dataset folder (synthetic world, KITTI root, video file "
                                                       "or frame folder)")
@@ -60,6 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "lidar depth on real data. Default: sim on a synthetic world, flow elsewhere; "
                              "--segmenter/--depth/--tracker override it per part")
     add_perception_arguments(parser)
+    add_engine_arguments(parser)
     g = parser.add_argument_group("given 2D boxes (--segmenter boxes)")
     g.add_argument("--boxes", default=None, metavar="PATH",
                    help="folder of per-frame KITTI label_2 files (stem = frame index; a sub-folder per "
@@ -192,6 +202,86 @@ def _link(prev_last, first, perception, cfg):
     return cm.cam_to_ref[1] if cm.ok[1] else None
 
 
+# ---------------------------------------------------------------------------------- one window (engine task)
+@dataclass
+class WindowTask:
+    """One window for an engine (plot_train.plot.engine): picklable, labeled without the other windows.
+
+    ``previous``: the sequence's window before this one, whose last frame links the poses (None for
+    the first window and for keyframe windows).
+    """
+
+    job: _Job
+    previous: _Job | None = None
+
+
+@dataclass(frozen=True)
+class WorkerContext:
+    """What every window of one run shares: config, output folder, sidecar provenance, --pictures."""
+
+    cfg: object
+    out: Path
+    provenance: dict
+    pictures: bool
+
+
+class WindowWorker:
+    """Labels a WindowTask and writes its outputs: label files + sidecars, tracks (--segmenter none),
+    pictures, then the finished marker last (all atomic). Returns the window's summary counts."""
+
+    def __init__(self, perception, context: WorkerContext) -> None:
+        self.perception, self.context = perception, context
+        self._last_frame: dict[str, tuple[str, object]] = {}  # sequence -> (window, its last frame)
+
+    def __call__(self, task: WindowTask) -> dict:
+        import numpy as np
+
+        from plot_train.data.atomic import atomic_save_npz, atomic_write_json
+        from plot_train.plot.pipeline import label_from_perception, run_perception
+
+        t0 = time.perf_counter()
+        job, cfg, out, perception = task.job, self.context.cfg, self.context.out, self.perception
+        window = job.load()
+        if job.kind == "keyframe":
+            job.keyframe = window.keyframe
+        labels, tracks = _label(window, perception, cfg, self.context.pictures, run_perception, label_from_perception)
+        info = _write_window(job, labels, out, self.context.provenance)
+        if perception.segmenter is None and tracks is not None:
+            atomic_save_npz(out / "tracks" / f"{job.name}.npz", tracks=tracks.tracks,
+                            visibility=tracks.visibility, queries=tracks.queries,
+                            frame_ids=np.asarray(labels.frame_ids, np.int64))
+        link = None
+        if task.previous is not None:
+            prev = self._previous_last_frame(task.previous)
+            if prev is not None:
+                link = _link(prev, window.frames[0], perception, cfg)
+        if window.frames:
+            self._last_frame[job.sequence] = (job.name, window.frames[-1])
+        if self.context.pictures:
+            _pictures(out, job, window, labels)
+        atomic_write_json(_marker(out, job), {
+            "window": job.name, "frames": job.frame_names, "cam_to_ref": labels.cam_to_ref,
+            "link_to_previous": link, "n_tracks": len(labels.tracks), "log": labels.log,
+            "stats": labels.stats, "objects": info["objects"]})
+        return {"window": job.name, "windows": 1, "frames": len(window.frames), "objects": info["objects"],
+                "reasons": [line.split(":")[0][:60] for line in labels.log[1:]],
+                "seconds": time.perf_counter() - t0}
+
+    def _previous_last_frame(self, previous: _Job):
+        name, frame = self._last_frame.get(previous.sequence, (None, None))
+        if name == previous.name:
+            return frame
+        w = previous.load()  # labeled elsewhere (another worker, shard or run): read its last frame again
+        return w.frames[-1] if w.frames else None
+
+
+def build_window_worker(perception_kwargs: dict, context: WorkerContext) -> WindowWorker:
+    """A WindowWorker with its own perception backends (what each Ray actor calls once)."""
+    from plot_train.perception.registry import build_perception
+
+    return WindowWorker(build_perception(**perception_kwargs), context)
+
+
 # ---------------------------------------------------------------------------------- run
 def _plan(args, cfg, size: int, out: Path, data: Path, perception_section: dict | None):
     """(jobs, synthetic, build_perception kwargs, sequences for lidar, real sequences, source) of a run."""
@@ -236,12 +326,10 @@ def load_label_config(args) -> tuple[object, dict | None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
     from tqdm import tqdm
 
-    from plot_train.data.atomic import atomic_save_npz, atomic_write_json
     from plot_train.perception.registry import BackendUnavailable, build_perception
-    from plot_train.plot.pipeline import label_from_perception, run_perception
+    from plot_train.plot.engine_ray import engine_from_args
     from plot_train.report import Report
 
     t_start = time.perf_counter()
@@ -251,6 +339,7 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit("plot-train label: --frames must be >= 1")
     cfg = cfg.replace(window=size)  # provenance and report state the window actually used
     _parse_shard(args.shard)
+    engine = engine_from_args(args)
     out = Path(args.out)
     rep = Report("plot-train label", out)  # created first: its wall clock is the run's
     data = Path(args.data)
@@ -278,51 +367,35 @@ def run(args: argparse.Namespace) -> int:
     summary = {"windows": 0, "skipped_done": len(mine) - len(todo), "frames": 0, "objects": 0, "seconds": 0.0,
                "failed": 0}
     reasons: dict[str, int] = {}
-    prev_last: dict[str, object] = {}
     no_detector = perception.segmenter is None
-    bar = tqdm(todo, desc="plot-train label", unit="window", file=sys.stderr)
-    for job in bar:
-        t0 = time.perf_counter()
-        try:
-            window = job.load()
-            if job.kind == "keyframe":
-                job.keyframe = window.keyframe
-            labels, tracks = _label(window, perception, cfg, args.pictures, run_perception, label_from_perception)
-            info = _write_window(job, labels, out, provenance)
-            if no_detector and tracks is not None:
-                atomic_save_npz(out / "tracks" / f"{job.name}.npz", tracks=tracks.tracks,
-                                visibility=tracks.visibility, queries=tracks.queries,
-                                frame_ids=np.asarray(labels.frame_ids, np.int64))
-            link = None
-            if job.kind == "sequence" and job.seq_index > 0:
-                prev = _previous_last_frame(jobs, job, prev_last)
-                if prev is not None:
-                    link = _link(prev, window.frames[0], perception, cfg)
-            if window.frames:
-                prev_last[job.name] = window.frames[-1]
-            if args.pictures:
-                _pictures(out, job, window, labels)
-            for line in labels.log[1:]:
-                key = line.split(":")[0][:60]
-                reasons[key] = reasons.get(key, 0) + 1
-            atomic_write_json(_marker(out, job), {
-                "window": job.name, "frames": job.frame_names, "cam_to_ref": labels.cam_to_ref,
-                "link_to_previous": link, "n_tracks": len(labels.tracks), "log": labels.log,
-                "stats": labels.stats, "objects": info["objects"]})
-            summary["windows"] += 1
-            summary["frames"] += len(window.frames)
-            summary["objects"] += info["objects"]
-        except Exception as exc:  # one bad window must not lose the others
+    bar = tqdm(total=len(todo), desc="plot-train label", unit="window", file=sys.stderr)
+
+    def on_result(task, result) -> None:
+        if isinstance(result, BaseException):
             summary["failed"] += 1
-            key = f"error {type(exc).__name__}"
+            key = f"error {type(result).__name__}"
             reasons[key] = reasons.get(key, 0) + 1
-            print(f"plot-train label: window {job.name} failed: {exc}", file=sys.stderr)
-        summary["seconds"] += time.perf_counter() - t0
+            print(f"plot-train label: window {task.job.name} failed: {result}", file=sys.stderr)
+        else:
+            for key in ("windows", "frames", "objects", "seconds"):
+                summary[key] += result[key]
+            for key in result["reasons"]:
+                reasons[key] = reasons.get(key, 0) + 1
+        bar.update(1)
+
+    previous = {(j.sequence, j.seq_index): j for j in jobs if j.kind == "sequence"}
+    tasks = [WindowTask(j, previous.get((j.sequence, j.seq_index - 1)) if j.kind == "sequence" else None)
+             for j in todo]
+    context = WorkerContext(cfg, out, provenance, bool(args.pictures))
+    make_worker = ((lambda: WindowWorker(perception, context)) if engine.name == "serial" else
+                   functools.partial(build_window_worker, dict(kw, world=world, sequences=lidar_seqs), context))
+    engine_run = engine.run(tasks, make_worker, on_result)
+    bar.close()
     t1 = time.perf_counter()
     for seq in sorted({j.sequence for j in mine if j.kind == "sequence"}):
         _assemble_sequence(out, seq, jobs, synthetic)
     t_assemble = time.perf_counter() - t1
-    tables = _print_summary(summary, reasons)
+    tables = _print_summary(summary, reasons, engine_run.tables())
     rep.config = {
         "data": str(data), "layout": args.layout, "out": str(out), "frames_per_window": size,
         "shard": args.shard, "limit": args.limit, "config_file": args.config,
@@ -332,7 +405,7 @@ def run(args: argparse.Namespace) -> int:
     for heading, md in tables:
         rep.add(heading, md)
     rep.time("setup (config, index, backends)", t_setup)
-    rep.time("labeling (perception + PLOT + writing)", summary["seconds"])
+    rep.time(f"labeling (perception + PLOT + writing; {engine.name} engine, wall)", engine_run.seconds)
     rep.time("poses / tracking files", t_assemble)
     rep.write()
     return 0 if summary["failed"] == 0 else 1
@@ -365,16 +438,6 @@ def _perception_md(kw, perception, intrinsics, no_detector) -> str:
         md += ("\n\n--segmenter none: camera motion and point tracks only; label files are written empty, "
                "poses in poses.txt, tracks in tracks/<window>.npz.")
     return md
-
-
-def _previous_last_frame(jobs, job, cache):
-    for j in jobs:
-        if j.sequence == job.sequence and j.kind == "sequence" and j.seq_index == job.seq_index - 1:
-            if j.name in cache:
-                return cache[j.name]
-            w = j.load()
-            return w.frames[-1] if w.frames else None
-    return None
 
 
 def _yaml(path) -> tuple[dict, dict | None]:
@@ -412,7 +475,7 @@ def _pictures(out, job, window, labels):
     save_clouds_ply(out / "clouds", job.name, labels)
 
 
-def _print_summary(s, reasons) -> list[tuple[str, str]]:
+def _print_summary(s, reasons, extra=()) -> list[tuple[str, str]]:
     """Print the closing summary tables; returns them as (heading, markdown) for report.md."""
     from plot_train.report import markdown_table
 
@@ -423,7 +486,8 @@ def _print_summary(s, reasons) -> list[tuple[str, str]]:
     tables = [("Summary", markdown_table(["plot-train label", ""], rows))]
     if reasons:
         tables.append(("Logged reasons", markdown_table(
-            ["logged reason", "windows"], sorted(reasons.items(), key=lambda kv: -kv[1]))))
+            ["logged reason", "windows"], sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0])))))
+    tables += list(extra)
     for _, md in tables:
         print("\n" + md)
     return tables
