@@ -29,6 +29,7 @@ every node sees (shared storage): see docs/label_at_scale.md. Ray is imported in
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import socket
 import sys
@@ -335,8 +336,6 @@ def prefill_label_cache(source, engine, progress: bool = True) -> dict[str, Any]
             counts["cache hits" if result["hit"] else "labeled now"] += 1
         if bar is not None:
             bar.update(1)
-
-    import functools
 
     run = engine.run(list(unique.values()), functools.partial(_CacheWorker, source), on_result)
     if bar is not None:
