@@ -282,6 +282,32 @@ def build_window_worker(perception_kwargs: dict, context: WorkerContext) -> Wind
     return WindowWorker(build_perception(**perception_kwargs), context)
 
 
+def _window_tasks(jobs: list[_Job], todo: list[_Job]) -> list[WindowTask]:
+    """The engine tasks of ``todo``, each naming its sequence's previous window among all ``jobs``."""
+    previous = {(j.sequence, j.seq_index): j for j in jobs if j.kind == "sequence"}
+    return [WindowTask(j, previous.get((j.sequence, j.seq_index - 1)) if j.kind == "sequence" else None)
+            for j in todo]
+
+
+def _result_counter(summary: dict, reasons: dict[str, int], bar):
+    """The engine's ``on_result``: adds a window's summary (or its failure) to the closing tables."""
+
+    def on_result(task: WindowTask, result) -> None:
+        if isinstance(result, BaseException):
+            summary["failed"] += 1
+            key = f"error {type(result).__name__}"
+            reasons[key] = reasons.get(key, 0) + 1
+            print(f"plot-train label: window {task.job.name} failed: {result}", file=sys.stderr)
+        else:
+            for key in ("windows", "frames", "objects", "seconds"):
+                summary[key] += result[key]
+            for key in result["reasons"]:
+                reasons[key] = reasons.get(key, 0) + 1
+        bar.update(1)
+
+    return on_result
+
+
 # ---------------------------------------------------------------------------------- run
 def _plan(args, cfg, size: int, out: Path, data: Path, perception_section: dict | None):
     """(jobs, synthetic, build_perception kwargs, sequences for lidar, real sequences, source) of a run."""
@@ -369,27 +395,10 @@ def run(args: argparse.Namespace) -> int:
     reasons: dict[str, int] = {}
     no_detector = perception.segmenter is None
     bar = tqdm(total=len(todo), desc="plot-train label", unit="window", file=sys.stderr)
-
-    def on_result(task, result) -> None:
-        if isinstance(result, BaseException):
-            summary["failed"] += 1
-            key = f"error {type(result).__name__}"
-            reasons[key] = reasons.get(key, 0) + 1
-            print(f"plot-train label: window {task.job.name} failed: {result}", file=sys.stderr)
-        else:
-            for key in ("windows", "frames", "objects", "seconds"):
-                summary[key] += result[key]
-            for key in result["reasons"]:
-                reasons[key] = reasons.get(key, 0) + 1
-        bar.update(1)
-
-    previous = {(j.sequence, j.seq_index): j for j in jobs if j.kind == "sequence"}
-    tasks = [WindowTask(j, previous.get((j.sequence, j.seq_index - 1)) if j.kind == "sequence" else None)
-             for j in todo]
     context = WorkerContext(cfg, out, provenance, bool(args.pictures))
     make_worker = ((lambda: WindowWorker(perception, context)) if engine.name == "serial" else
                    functools.partial(build_window_worker, dict(kw, world=world, sequences=lidar_seqs), context))
-    engine_run = engine.run(tasks, make_worker, on_result)
+    engine_run = engine.run(_window_tasks(jobs, todo), make_worker, _result_counter(summary, reasons, bar))
     bar.close()
     t1 = time.perf_counter()
     for seq in sorted({j.sequence for j in mine if j.kind == "sequence"}):

@@ -97,7 +97,8 @@ def test_a_corrupt_frame_fails_its_window_once_and_resume_finishes(ray_local, ti
     good = frame.read_bytes()
     frame.write_bytes(good[:64])  # a truncated PNG: the loader cannot decode it
     out = tmp_path / "ray"
-    assert _label(*label_args(world, out, *RAY)) == 1
+    one = ("--engine", "ray", "--workers", "1")  # failure semantics need no second actor (fewer processes)
+    assert _label(*label_args(world, out, *one)) == 1
     text = capsys.readouterr()
     assert "windows labeled | 3" in text.out and "windows failed | 1" in text.out
     assert "error FileNotFoundError | 1" in text.out  # the worker's own exception, as the serial run reports it
@@ -106,7 +107,7 @@ def test_a_corrupt_frame_fails_its_window_once_and_resume_finishes(ray_local, ti
     assert not (out / "windows" / "0001_000006.json").exists()
 
     frame.write_bytes(good)  # repaired: the rerun labels that window alone
-    assert _label(*label_args(world, out, *RAY)) == 0
+    assert _label(*label_args(world, out, *one)) == 0
     text = capsys.readouterr().out
     assert "windows already done (skipped) | 3" in text and "windows labeled | 1" in text
     # the same bytes as the serial run on the original world, once the copy's folder name is put back
