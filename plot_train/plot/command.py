@@ -4,6 +4,12 @@
                      --out DIR [--backend sim|flow] [--segmenter S --depth D --tracker T --weights DIR]
                      [--boxes PATH [--boxes-format kitti|mot] [--boxes-class Car]] [--config FILE]
                      [--frames N] [--shard i/N] [--pictures] [--limit K]
+                     [--engine serial|ray [--address auto|HOST:PORT] [--workers N] [--gpus-per-worker G]
+                      [--cpus-per-worker C]]
+
+Engines: each window is a WindowTask labeled and written by a worker (plot_train/plot/engine.py);
+--engine serial (default) runs them here in order, --engine ray on a pool of Ray actors with the same
+bytes out (plot_train/plot/engine_ray.py, docs/label_at_scale.md).
 
 Backends: see plot_train/plot/command_backends.py for the precedence of --segmenter / --depth /
 --tracker, the --backend shorthand (sim: all sim; flow: sim segmenter + depth and the flow tracker on a
@@ -46,6 +52,7 @@ BACKENDS = ("sim", "flow")
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plot-train label`` (cheap: no heavy imports)."""
     from plot_train.perception.arguments import add_perception_arguments
+    from plot_train.plot.engine_ray import add_engine_arguments
 
     parser.add_argument("--data", required=True, help="dataset folder (synthetic world, KITTI root, video file "
                                                       "or frame folder)")
@@ -74,6 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shard", default="0/1", help="i/N: label every N-th window starting at i (default 0/1)")
     parser.add_argument("--limit", type=int, default=None, help="at most this many windows (after sharding)")
     parser.add_argument("--pictures", action="store_true", help="BEV and frame pictures, PLY clouds per window")
+    add_engine_arguments(parser)
     d = parser.add_argument_group("layouts")
     d.add_argument("--sequences", nargs="+", default=None, metavar="NAME",
                    help="kitti-raw / kitti-tracking / kitti360: only these sequences (drive names, 0000, ...)")
@@ -170,13 +178,14 @@ class _Tally:
 def run(args: argparse.Namespace) -> int:
     from plot_train.plot.command_backends import find_world, resolve_perception
     from plot_train.plot.command_layouts import is_synthetic, plan_windows, video_intrinsics
-    from plot_train.plot.engine import SerialEngine
+    from plot_train.plot.engine_ray import engine_from_args
     from plot_train.plot.label_store import KittiFolderStore
     from plot_train.plot.sequence import WindowPictures, WorkerFactory, assemble_sequence
     from plot_train.plot.windows import with_intrinsics
     from plot_train.report import Report
 
     t_start = time.perf_counter()
+    engine = engine_from_args(args)
     cfg, perception_section = load_label_config(args)
     size = int(args.frames or cfg.window)
     if size < 1:
@@ -208,13 +217,13 @@ def run(args: argparse.Namespace) -> int:
     hooks = [WindowPictures(out)] if args.pictures else []
     make_worker = WorkerFactory(build_kw, cfg, store, hooks=tuple(hooks), return_clouds=args.pictures,
                                 keep_tracks=no_detector, perception=perception)
-    SerialEngine().run(todo, make_worker, tally)
+    engine_run = engine.run(todo, make_worker, tally)
     tally.bar.close()
     t1 = time.perf_counter()
     for seq in sorted({t.sequence for t in mine if t.kind == "sequence"}):
         assemble_sequence(store, seq, plan.tasks)
     t_assemble = time.perf_counter() - t1
-    tables = _print_summary(tally.summary, tally.reasons)
+    tables = _print_summary(tally.summary, tally.reasons, engine_run.tables())
     rep.config = {
         "data": str(data), "layout": args.layout, "out": str(out), "frames_per_window": size,
         "shard": args.shard, "limit": args.limit, "config_file": args.config,
@@ -224,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
     for heading, md in tables:
         rep.add(heading, md)
     rep.time("setup (config, index, backends)", t_setup)
-    rep.time("labeling (perception + PLOT + writing)", tally.summary["seconds"])
+    rep.time(f"labeling (perception + PLOT + writing; {engine.name} engine, wall)", engine_run.seconds)
     rep.time("poses / tracking files", t_assemble)
     rep.write()
     return 0 if tally.summary["failed"] == 0 else 1
@@ -270,7 +279,7 @@ def _yaml(path) -> tuple[dict, dict | None]:
     return data, perception
 
 
-def _print_summary(s, reasons) -> list[tuple[str, str]]:
+def _print_summary(s, reasons, extra=()) -> list[tuple[str, str]]:
     """Print the closing summary tables; returns them as (heading, markdown) for report.md."""
     from plot_train.report import markdown_table
 
@@ -281,7 +290,8 @@ def _print_summary(s, reasons) -> list[tuple[str, str]]:
     tables = [("Summary", markdown_table(["plot-train label", ""], rows))]
     if reasons:
         tables.append(("Logged reasons", markdown_table(
-            ["logged reason", "windows"], sorted(reasons.items(), key=lambda kv: -kv[1]))))
+            ["logged reason", "windows"], sorted(reasons.items(), key=lambda kv: (-kv[1], kv[0])))))
+    tables += list(extra)
     for _, md in tables:
         print("\n" + md)
     return tables

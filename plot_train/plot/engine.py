@@ -2,7 +2,7 @@
 
 An engine takes independent window tasks and runs each through a worker:
 
-    engine.run(tasks, make_worker, on_result) -> None
+    engine.run(tasks, make_worker, on_result) -> EngineRun
 
 ``tasks``
     a list of :class:`plot_train.plot.windows.WindowTask`, the windows still to label (the caller
@@ -42,7 +42,11 @@ finished: a rerun skips them).
 
 from __future__ import annotations
 
+import os
+import socket
+import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 from plot_train.plot.windows import WindowTask
@@ -51,16 +55,70 @@ Worker = Callable[[WindowTask], dict[str, Any]]
 OnResult = Callable[[WindowTask, "dict[str, Any] | Exception"], None]
 
 
-class SerialEngine:
-    """Runs the tasks one after the other in this process, with one worker."""
+@dataclass
+class WorkerTally:
+    """What one worker did: windows labeled / failed, seconds spent in ``worker(task)``."""
 
-    def run(self, tasks: Sequence[WindowTask], make_worker: Callable[[], Worker], on_result: OnResult) -> None:
+    name: str
+    where: str = "-"  # host:pid of the worker process
+    windows: int = 0
+    failed: int = 0
+    seconds: float = 0.0
+    died: bool = False
+
+
+@dataclass
+class EngineRun:
+    """What ``engine.run`` returns: wall seconds, per-worker tallies and worker failures.
+
+    ``worker_deaths``: worker processes that died mid-window; ``retried``: windows run again after
+    such a death; ``lost``: windows given up after their workers died too often (reported failed).
+    """
+
+    engine: str
+    seconds: float
+    workers: list[WorkerTally] = field(default_factory=list)
+    worker_deaths: int = 0
+    retried: int = 0
+    lost: int = 0
+
+    @property
+    def windows_per_s(self) -> float:
+        done = sum(w.windows for w in self.workers)
+        return done / self.seconds if self.seconds > 0 else 0.0
+
+    def tables(self) -> list[tuple[str, str]]:
+        """(heading, markdown) of the closing engine table and the per-worker table."""
+        from plot_train.report import markdown_table
+
+        rows = [("engine", self.engine), ("workers started", len(self.workers)),
+                ("windows / s (wall)", f"{self.windows_per_s:.3f}"), ("worker deaths", self.worker_deaths),
+                ("windows retried after a worker death", self.retried), ("windows lost (workers died)", self.lost)]
+        per = [(w.name, w.where, w.windows, w.failed, f"{w.seconds:.1f}", "died" if w.died else "ok")
+               for w in self.workers]
+        return [("Engine", markdown_table(["engine", ""], rows)),
+                ("Workers", markdown_table(["worker", "host:pid", "windows", "failed", "busy s", "state"], per))]
+
+
+class SerialEngine:
+    """Runs the tasks one after the other in this process, with one worker (built only if there is work)."""
+
+    name = "serial"
+
+    def run(self, tasks: Sequence[WindowTask], make_worker: Callable[[], Worker], on_result: OnResult) -> EngineRun:
+        t_start = time.perf_counter()
         if not tasks:
-            return
+            return EngineRun(self.name, 0.0)
         worker = make_worker()
+        tally = WorkerTally("serial", f"{socket.gethostname()}:{os.getpid()}")
         for task in tasks:
+            t0 = time.perf_counter()
             try:
                 result: dict[str, Any] | Exception = worker(task)
+                tally.windows += 1
             except Exception as exc:  # one bad window must not lose the others
                 result = exc
+                tally.failed += 1
+            tally.seconds += time.perf_counter() - t0
             on_result(task, result)
+        return EngineRun(self.name, time.perf_counter() - t_start, [tally])
