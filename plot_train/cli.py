@@ -18,6 +18,7 @@ SUBCOMMANDS: list[tuple[str, str, str]] = [
     ("demo", "plot_train.demo", "end-to-end demo on the built-in synthetic world"),
     ("synth", "plot_train.data.synthetic.command", "write a synthetic driving world in KITTI layouts"),
     ("label", "plot_train.plot.command", "run PLOT on video windows and write KITTI pseudo-labels"),
+    ("view", "plot_train.plot.command_view", "a Rerun recording (.rrd) of a finished label run"),
     ("train", "plot_train.train.command_train", "train the MonoDETR-style detector (--pseudo plot|gt|DIR)"),
     ("predict", "plot_train.train.command_predict", "write KITTI predictions of a trained detector"),
     ("selftrain", "plot_train.train.command_selftrain", "self-training rounds on PLOT labels"),

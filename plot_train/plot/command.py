@@ -3,7 +3,7 @@
     plot-train label --data DIR --layout {synthetic,kitti-object,kitti-raw,kitti-tracking,kitti360,video}
                      --out DIR [--backend sim|flow] [--segmenter S --depth D --tracker T --weights DIR]
                      [--boxes PATH [--boxes-format kitti|mot] [--boxes-class Car]] [--config FILE]
-                     [--frames N] [--shard i/N] [--pictures] [--limit K]
+                     [--frames N] [--shard i/N] [--pictures] [--limit K] [--rerun FILE.rrd]
 
 Backends: see plot_train/plot/command_backends.py for the precedence of --segmenter / --depth /
 --tracker, the --backend shorthand (sim: all sim; flow: sim segmenter + depth and the flow tracker on a
@@ -26,6 +26,7 @@ Outputs (label files mirror the input's ground truth so ``plot-train evaluate`` 
                              never redoes or loses a finished window.
     OUT/report.md            configuration, backends, intrinsics, the closing summary table, timings.
     --pictures: OUT/pictures/<window>_bev.png, <window>_frame.png, OUT/clouds/<window>_<track>.ply
+    --rerun FILE.rrd: a Rerun recording of the windows this run labels (plot_train/plot/rerun_recording.py)
 
 Windows: --frames (default the config's 20) non-overlapping frames per window on sequences;
 poses of later windows are chained to the sequence's first camera by one extra 2-frame camera
@@ -77,6 +78,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shard", default="0/1", help="i/N: label every N-th window starting at i (default 0/1)")
     parser.add_argument("--limit", type=int, default=None, help="at most this many windows (after sharding)")
     parser.add_argument("--pictures", action="store_true", help="BEV and frame pictures, PLY clouds per window")
+    parser.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also write a Rerun recording of the "
+                        "labeled windows (extra viz; open it with: rerun FILE.rrd)")
     d = parser.add_argument_group("layouts")
     d.add_argument("--sequences", nargs="+", default=None, metavar="NAME",
                    help="kitti-raw / kitti-tracking / kitti360: only these sequences (drive names, 0000, ...)")
@@ -280,6 +283,8 @@ def run(args: argparse.Namespace) -> int:
     reasons: dict[str, int] = {}
     prev_last: dict[str, object] = {}
     no_detector = perception.segmenter is None
+    from plot_train.plot.rerun_recording import open_recorder  # imports rerun only with --rerun
+    recorder = open_recorder(args.rerun, truth_data=data)
     bar = tqdm(todo, desc="plot-train label", unit="window", file=sys.stderr)
     for job in bar:
         t0 = time.perf_counter()
@@ -287,7 +292,8 @@ def run(args: argparse.Namespace) -> int:
             window = job.load()
             if job.kind == "keyframe":
                 job.keyframe = window.keyframe
-            labels, tracks = _label(window, perception, cfg, args.pictures, run_perception, label_from_perception)
+            labels, tracks, wp = _label(window, perception, cfg, args.pictures or bool(args.rerun), run_perception,
+                                        label_from_perception)
             info = _write_window(job, labels, out, provenance)
             if no_detector and tracks is not None:
                 atomic_save_npz(out / "tracks" / f"{job.name}.npz", tracks=tracks.tracks,
@@ -302,6 +308,8 @@ def run(args: argparse.Namespace) -> int:
                 prev_last[job.name] = window.frames[-1]
             if args.pictures:
                 _pictures(out, job, window, labels)
+            if recorder is not None:
+                recorder.log_window(job, window, wp, labels)
             for line in labels.log[1:]:
                 key = line.split(":")[0][:60]
                 reasons[key] = reasons.get(key, 0) + 1
@@ -318,6 +326,8 @@ def run(args: argparse.Namespace) -> int:
             reasons[key] = reasons.get(key, 0) + 1
             print(f"plot-train label: window {job.name} failed: {exc}", file=sys.stderr)
         summary["seconds"] += time.perf_counter() - t0
+    if recorder is not None:
+        print(f"plot-train label: Rerun recording written; open it with: rerun {recorder.close()}", file=sys.stderr)
     t1 = time.perf_counter()
     for seq in sorted({j.sequence for j in mine if j.kind == "sequence"}):
         _assemble_sequence(out, seq, jobs, synthetic)
@@ -339,17 +349,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _label(window, perception, cfg, return_clouds, run_perception, label_from_perception):
-    """label_window's two halves, so the point tracks can be kept (--segmenter none writes them)."""
+    """label_window's two halves, keeping the tracks (--segmenter none) and WindowPerception (--rerun)."""
     from plot_train.plot.pipeline import WindowLabels
 
     if len(window.frames) == 0:
-        return WindowLabels.empty(window.sequence, [], "empty window: nothing to label"), None
+        return WindowLabels.empty(window.sequence, [], "empty window: nothing to label"), None, None
     t0 = time.perf_counter()
     wp = run_perception(window, perception, cfg)
     t_perc = time.perf_counter() - t0
     labels = label_from_perception(window, wp, cfg, return_clouds=return_clouds)
     labels.stats["seconds_perception"] = t_perc
-    return labels, wp.grounding.tracks
+    return labels, wp.grounding.tracks, wp
 
 
 def _perception_md(kw, perception, intrinsics, no_detector) -> str:
