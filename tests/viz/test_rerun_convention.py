@@ -139,3 +139,22 @@ def test_missing_rerun_names_the_extra(monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "rerun", None)  # import rerun -> ImportError
     with pytest.raises(SystemExit, match=r"plot-train\[viz\]"):
         open_recorder(tmp_path / "x.rrd")
+
+
+def test_kitti_object_truth_moves_into_the_image_camera(tmp_path):
+    """KITTI object ground truth is in rectified camera 0; the image (and PLOT's labels) is camera 2's,
+    x_cam2 = x_rect + K^-1 P2[:, 3]. With fx = 700 and P2[:, 3] = (42, 0, 0) (700 * 0.06 m) a car at
+    x = 1.00 appears at x = 1.06, only on the keyframe; DontCare is left out."""
+    from plot_train.data.frames import Frame, Window
+    from plot_train.data.kitti.labels import write_label_file
+    from plot_train.plot.rerun_recording import truth_for_window
+
+    write_label_file(tmp_path / "training" / "label_2" / "000042.txt",
+                     [_car(1.0, 1.6, 12.0, 0.3), KittiObject("DontCare", bbox=np.array([0, 0, 5, 5]))])
+    K = np.array([[700.0, 0, 600], [0, 700, 180], [0, 0, 1]])
+    frames = [Frame(np.zeros((4, 4, 3), np.uint8), K, ("2011_09_26_drive_0001_sync", i),
+                    p2_offset=np.array([42.0, 0.0, 0.0])) for i in range(3)]
+    truth = truth_for_window(tmp_path, Window("drive", frames, keyframe=1), "000042")
+    assert [len(t) for t in truth] == [0, 1, 0]
+    np.testing.assert_allclose(truth[1][0].location, [1.06, 1.6, 12.0], atol=1e-12)
+    assert truth_for_window(tmp_path, Window("drive", frames, keyframe=1), "000043") is None
