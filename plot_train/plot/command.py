@@ -3,7 +3,7 @@
     plot-train label --data DIR --layout {synthetic,kitti-object,kitti-raw,kitti-tracking,kitti360,video}
                      --out DIR [--backend sim|flow] [--segmenter S --depth D --tracker T --weights DIR]
                      [--boxes PATH [--boxes-format kitti|mot] [--boxes-class Car]] [--config FILE]
-                     [--frames N] [--shard i/N] [--pictures] [--limit K]
+                     [--frames N] [--shard i/N] [--pictures] [--limit K] [--rerun FILE.rrd]
                      [--engine serial|ray [--address auto|HOST:PORT] [--workers N] [--gpus-per-worker G]
                       [--cpus-per-worker C]]
 
@@ -32,6 +32,7 @@ Outputs (label files mirror the input's ground truth so ``plot-train evaluate`` 
                              never redoes or loses a finished window.
     OUT/report.md            configuration, backends, intrinsics, the closing summary table, timings.
     --pictures: OUT/pictures/<window>_bev.png, <window>_frame.png, OUT/clouds/<window>_<track>.ply
+    --rerun FILE.rrd: a Rerun recording of the windows this run labels (plot_train/plot/rerun_recording.py)
 
 Windows: --frames (default the config's 20) non-overlapping frames per window on sequences;
 poses of later windows are chained to the sequence's first camera by one extra 2-frame camera
@@ -81,6 +82,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--shard", default="0/1", help="i/N: label every N-th window starting at i (default 0/1)")
     parser.add_argument("--limit", type=int, default=None, help="at most this many windows (after sharding)")
     parser.add_argument("--pictures", action="store_true", help="BEV and frame pictures, PLY clouds per window")
+    parser.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also write a Rerun recording of the "
+                        "labeled windows (extra viz; open it with: rerun FILE.rrd; serial engine only)")
     add_engine_arguments(parser)
     d = parser.add_argument_group("layouts")
     d.add_argument("--sequences", nargs="+", default=None, metavar="NAME",
@@ -186,6 +189,8 @@ def run(args: argparse.Namespace) -> int:
 
     t_start = time.perf_counter()
     engine = engine_from_args(args)
+    if args.rerun and engine.name != "serial":
+        raise SystemExit("plot-train label: --rerun records in this process: it needs --engine serial")
     cfg, perception_section = load_label_config(args)
     size = int(args.frames or cfg.window)
     if size < 1:
@@ -215,9 +220,15 @@ def run(args: argparse.Namespace) -> int:
     no_detector = perception.segmenter is None
     tally = _Tally(skipped=len(mine) - len(todo), todo=len(todo))
     hooks = [WindowPictures(out)] if args.pictures else []
-    make_worker = WorkerFactory(build_kw, cfg, store, hooks=tuple(hooks), return_clouds=args.pictures,
+    from plot_train.plot.rerun_recording import open_recorder  # imports rerun only with --rerun
+
+    recorder = open_recorder(args.rerun, truth_data=data)
+    hooks += [recorder] if recorder is not None else []
+    make_worker = WorkerFactory(build_kw, cfg, store, hooks=tuple(hooks), return_clouds=args.pictures or bool(recorder),
                                 keep_tracks=no_detector, perception=perception)
     engine_run = engine.run(todo, make_worker, tally)
+    if recorder is not None:
+        print(f"plot-train label: Rerun recording written; open it with: rerun {recorder.close()}", file=sys.stderr)
     tally.bar.close()
     t1 = time.perf_counter()
     for seq in sorted({t.sequence for t in mine if t.kind == "sequence"}):

@@ -101,6 +101,7 @@ class WindowLabels:
     log: list[str] = field(default_factory=list)
     stats: dict[str, float] = field(default_factory=dict)
     point_tracks: Tracks | None = None
+    perception: WindowPerception | None = None
 
     @staticmethod
     def empty(sequence: str, frame_ids: list[int], reason: str) -> WindowLabels:
@@ -196,7 +197,8 @@ def depths_for_tracks(depths: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------- the window
 def label_window(window: Window, perception: Perception, config: PlotConfig | None = None, *,
-                 return_clouds: bool = False, return_tracks: bool = False) -> WindowLabels:
+                 return_clouds: bool = False, return_tracks: bool = False,
+                 return_perception: bool = False) -> WindowLabels:
     """Label one window (see module docstring). Never raises on bad input (the reason is logged)."""
     config = config or PlotConfig()
     if len(window.frames) == 0:
@@ -208,6 +210,8 @@ def label_window(window: Window, perception: Perception, config: PlotConfig | No
     labels.stats["seconds_perception"] = t_perc
     if return_tracks:
         labels.point_tracks = wp.grounding.tracks
+    if return_perception:  # masks, depth and tracks for a recording (plot_train.plot.rerun_recording)
+        labels.perception = wp
     return labels
 
 

@@ -55,15 +55,17 @@ class LabeledWindow:
 
 
 def label_task(task: WindowTask, perception, config: PlotConfig, *, with_link: bool = True,
-               return_clouds: bool = False, return_tracks: bool = False) -> LabeledWindow:
+               return_clouds: bool = False, return_tracks: bool = False,
+               return_perception: bool = False) -> LabeledWindow:
     """Load and label one window; ``with_link`` also registers a later sequence window to the one before.
 
-    ``return_clouds`` / ``return_tracks`` keep the fused clouds / the tracker's point tracks on the
-    labels (:func:`plot_train.plot.pipeline.label_window`). Never raises on bad frames (label_window's
+    ``return_clouds`` / ``return_tracks`` / ``return_perception`` keep the fused clouds / the tracker's
+    point tracks / the whole WindowPerception on the labels (:func:`plot_train.plot.pipeline.label_window`). Never raises on bad frames (label_window's
     rule); a window that cannot be loaded raises (the caller counts it as failed).
     """
     window = task.load()
-    labels = label_window(window, perception, config, return_clouds=return_clouds, return_tracks=return_tracks)
+    labels = label_window(window, perception, config, return_clouds=return_clouds, return_tracks=return_tracks,
+                          return_perception=return_perception)
     link = None
     if with_link and task.links_to_previous() and window.frames:
         link = window_link(task.load_previous_last_frame(), window.frames[0], perception, config)
@@ -165,18 +167,20 @@ class WindowWorker:
     ``hooks``: callables ``hook(task, labeled)`` run on each labeled window before the store writes
     it (pictures, recordings), so a finished window has had them all; ``return_clouds`` /
     ``keep_tracks``: keep the fused clouds (pictures need them) / the point tracks (the store writes
-    them: ``--segmenter none``).
+    them: ``--segmenter none``). A hook with a true ``needs_perception`` attribute (a recording) gets
+    the window's perception outputs on ``labeled.labels.perception``.
     """
 
     def __init__(self, perception, config: PlotConfig, store, *, hooks: tuple[Hook, ...] = (),
                  return_clouds: bool = False, keep_tracks: bool = False) -> None:
         self.perception, self.config, self.store, self.hooks = perception, config, store, tuple(hooks)
         self.return_clouds, self.keep_tracks = return_clouds, keep_tracks
+        self.keep_perception = any(getattr(h, "needs_perception", False) for h in self.hooks)
 
     def __call__(self, task: WindowTask) -> dict[str, Any]:
         t0 = time.perf_counter()
         labeled = label_task(task, self.perception, self.config, return_clouds=self.return_clouds,
-                             return_tracks=self.keep_tracks)
+                             return_tracks=self.keep_tracks, return_perception=self.keep_perception)
         for hook in self.hooks:
             hook(task, labeled)
         objects = self.store.write_window(task, labeled)
