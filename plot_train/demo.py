@@ -27,63 +27,74 @@ def default_config_path():
     return Path(__file__).resolve().parents[1] / "configs" / "demo.yaml"
 
 
+def _demo_config(args: argparse.Namespace, out):
+    """The demo's training config (data and label cache inside ``out``, ``--quick`` epochs) and the
+    world it writes."""
+    from pathlib import Path
+
+    from plot_train.train.config import load_config, replace
+
+    path = Path(args.config) if args.config else default_config_path()
+    if not path.is_file():
+        raise SystemExit(f"plot-train demo: config not found: {path}")
+    cfg = load_config(path)
+    if cfg.world is None:
+        raise SystemExit(f"{path}: the demo needs a world: section with full: and quick: entries")
+    world = cfg.world.quick if args.quick else cfg.world.full
+    cfg = replace(cfg, "data", root=str(out / "world" / "object" / "training"))
+    cfg = replace(cfg, "pseudo", cache=str(out / "label_cache"))
+    epochs = args.max_epochs or (cfg.world.quick_epochs if args.quick else None)
+    if epochs:
+        cfg = replace(cfg, "trainer", max_epochs=epochs, check_val_every_n_epoch=max(1, epochs))
+    return cfg, world
+
+
+def _write_world(world_dir, world, report) -> None:
+    """Write ``world`` to ``world_dir`` unless a finished world made with this very seed, sequence
+    count and config is there (--quick and the full demo share a seed but not a config)."""
+    import json
+
+    from plot_train.data.synthetic.writer import write_world
+    from plot_train.report import markdown_table
+
+    done = world_dir / "world.json"
+    try:
+        made = json.loads(done.read_text()) if done.is_file() else {}
+    except ValueError:
+        made = {}
+    if (world_dir / "object" / "ImageSets" / "val.txt").is_file() and made.get("seed") == world.seed and \
+            len(made.get("sequences") or {}) == world.sequences and \
+            made.get("config") == json.loads(json.dumps(world.config.to_dict())):
+        print("      (already written: reusing it)")
+        return
+    summary = write_world(world_dir, sequences=world.sequences, seed=world.seed, config=world.config, log=None)
+    obj, w = summary["object"], world.config
+    report.add("Synthetic world", markdown_table(
+        ["sequences", "frames each", "resolution", "objects each", "keyframes", "train", "val"],
+        [[world.sequences, w.frames, f"{w.width}x{w.height}", w.n_objects, obj["keyframes"], obj["train"],
+          obj["val"]]]))
+
+
 def run(args: argparse.Namespace) -> int:
     import logging
     import time
     from pathlib import Path
 
-    import yaml
-
-    from plot_train.data.synthetic.config import WorldConfig
-    from plot_train.data.synthetic.writer import write_world
-    from plot_train.report import Report, markdown_table
-    from plot_train.train.config import config_from_dict, replace
+    from plot_train.report import Report
+    from plot_train.train.console import configure_logging
     from plot_train.train.experiment import run_standalone
 
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    configure_logging(logging.WARNING)
     t_start = time.perf_counter()
-    path = Path(args.config) if args.config else default_config_path()
-    if not path.is_file():
-        raise SystemExit(f"plot-train demo: config not found: {path}")
-    raw = yaml.safe_load(path.read_text()) or {}
-    world_cfg = raw.pop("world", None)
-    if not world_cfg or "full" not in world_cfg or "quick" not in world_cfg:
-        raise SystemExit(f"{path}: the demo needs a world: section with full: and quick: entries")
-    w = dict(world_cfg["quick" if args.quick else "full"])
     out = Path(args.out).resolve()
-    world_dir = out / "world"
-    raw.setdefault("data", {})["root"] = str(world_dir / "object" / "training")
-    raw.setdefault("pseudo", {})["cache"] = str(out / "label_cache")
-    cfg = config_from_dict(raw, where=str(path))
-    epochs = args.max_epochs or (int(world_cfg.get("quick_epochs", 4)) if args.quick else None)
-    if epochs:
-        cfg = replace(cfg, "trainer", max_epochs=epochs, check_val_every_n_epoch=max(1, epochs))
-    report = Report("plot-train demo" + (" (quick)" if args.quick else ""), out, config={**cfg.to_dict(), "world": dict(w)})
+    cfg, world = _demo_config(args, out)
+    report = Report("plot-train demo" + (" (quick)" if args.quick else ""), out,
+                    config={**cfg.to_dict(), "world": world.to_dict()})
 
+    world_dir = out / "world"
     print(f"[1/4] synthetic world -> {world_dir}")
     t0 = time.perf_counter()
-    seed = int(w.pop("seed", 0))
-    n_seq = int(w.pop("sequences"))
-    done = world_dir / "world.json"
-    # reuse only a finished world made with this very seed, sequence count and config (--quick and
-    # the full demo share a seed but not a config)
-    import json
-
-    try:
-        made = json.loads(done.read_text()) if done.is_file() else {}
-    except ValueError:
-        made = {}
-    if (world_dir / "object" / "ImageSets" / "val.txt").is_file() and made.get("seed") == seed and \
-            len(made.get("sequences") or {}) == n_seq and \
-            made.get("config") == json.loads(json.dumps(WorldConfig(**w).to_dict())):
-        print("      (already written: reusing it)")
-    else:
-        summary = write_world(world_dir, sequences=n_seq, seed=seed, config=WorldConfig(**w), log=None)
-        obj = summary["object"]
-        report.add("Synthetic world", markdown_table(
-            ["sequences", "frames each", "resolution", "objects each", "keyframes", "train", "val"],
-            [[n_seq, w["frames"], f"{w['width']}x{w['height']}", w["n_objects"], obj["keyframes"], obj["train"],
-              obj["val"]]]))
+    _write_world(world_dir, world, report)
     report.time("synthetic world", time.perf_counter() - t0)
 
     print("[2/4] PLOT labels (sim segmenter + depth, OpenCV flow tracker), [3/4] detector training, "

@@ -331,8 +331,6 @@ def table_standalone(ctx: Context):
     """Tab. 5 (top): raw PLOT labels vs the detector trained on them, through the lead's
     ``plot_train.train.experiment.run_standalone`` on a world of its own (it needs train / val
     sequences in the KITTI object layout: ``standalone`` settings of the config)."""
-    import dataclasses
-
     from plot_train.ablation.bench_set import ensure_world
     from plot_train.train.config import load_config, replace
     from plot_train.train.experiment import run_standalone
@@ -345,8 +343,7 @@ def table_standalone(ctx: Context):
                        Path(__file__).resolve().parents[2] / st.config)
     tcfg = replace(tcfg, "data", root=str(root / "object" / "training"), num_workers=0)
     tcfg = replace(tcfg, "trainer", max_epochs=st.max_epochs)
-    tcfg = dataclasses.replace(tcfg, pseudo={"cache": str(ctx.out / "standalone_run" / "label_cache"),
-                                             "window": cfg.window})
+    tcfg = replace(tcfg, "pseudo", cache=str(ctx.out / "standalone_run" / "label_cache"), window=cfg.window)
     res = run_standalone(tcfg, ctx.out / "standalone_run", classes=("Car",))
     nums = res["numbers"]
     rows, md_rows = [], []

@@ -69,4 +69,4 @@ class KittiAPCallback(L.Callback):
             if k.endswith("/moderate") and "/easy" not in k:
                 pl_module.log(f"val/{k}", v, rank_zero_only=True, sync_dist=False)
         main = f"AP3d_R40/{self.classes[0]}/{self.iou_thresholds[0]}/moderate"
-        log.info("epoch %d: %s = %.2f", trainer.current_epoch, main, self.last.get(main, float("nan")))
+        log.debug("epoch %d: %s = %.2f", trainer.current_epoch, main, self.last.get(main, float("nan")))

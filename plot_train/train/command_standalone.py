@@ -6,25 +6,27 @@ from __future__ import annotations
 
 import argparse
 
+from plot_train.train.arguments import add_override_arguments
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="training YAML with a pseudo: section (configs/demo.yaml, ...)")
-    parser.add_argument("--data", default=None, help="KITTI object folder of a synthetic world (WORLD/object/training)")
     parser.add_argument("--out", default="runs/standalone", help="output folder: report.md, tables, figures")
     parser.add_argument("--ckpt", default=None, help="a trained checkpoint; without it the detector is trained first")
-    parser.add_argument("--max-epochs", type=int, default=None)
+    add_override_arguments(parser, helps={"--data": "KITTI object folder of a synthetic world (WORLD/object/training)"})
     parser.add_argument("--classes", nargs="+", default=None, help="classes in the table (default: the config's)")
 
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from plot_train.train.config import load_config, replace
+    from plot_train.train.arguments import apply_overrides
+    from plot_train.train.config import load_config
+    from plot_train.train.console import configure_logging
     from plot_train.train.experiment import run_standalone
 
-    cfg = load_config(args.config)
-    cfg = replace(cfg, "data", root=args.data)
-    cfg = replace(cfg, "trainer", max_epochs=args.max_epochs)
+    configure_logging()
+    cfg = apply_overrides(load_config(args.config), args)
     result = run_standalone(cfg, Path(args.out), ckpt=args.ckpt, classes=tuple(args.classes) if args.classes else None)
     print(result["table"])
     print(f"\nreport: {Path(args.out) / 'report.md'}")

@@ -1,7 +1,9 @@
 """The training configuration file (YAML): named sections, each a validated dataclass.
 
-Sections: ``model`` (see :mod:`monodetr.config`), ``data``, ``augment``, ``optim``, ``trainer``,
-``eval``, plus ``seed``. Unknown keys anywhere are errors that name the file and the key.
+Sections: ``model`` (:class:`monodetr.MonoDETRConfig`), ``data``, ``augment``, ``optim``, ``trainer``,
+``eval``, ``pseudo`` (PLOT labels), ``world`` (the demo's synthetic world), plus ``seed``. Each is
+parsed here once into a frozen dataclass; unknown keys and bad values anywhere are errors that name
+the file and the field.
 Defaults are MonoDETR's KITTI recipe (``configs/monodetr.yaml`` and ``kitti_dataset.py``).
 """
 
@@ -10,7 +12,14 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+from monodetr.config import MonoDETRConfig
+
+from plot_train.data.synthetic.config import WorldConfig
+
+if TYPE_CHECKING:
+    from plot_train.plot.config import PlotConfig
 
 
 @dataclass(frozen=True)
@@ -81,6 +90,9 @@ class OptimConfig:
 
 @dataclass(frozen=True)
 class TrainerConfig:
+    """Lightning ``Trainer`` arguments, each field named as the argument it sets; ``devices`` is a
+    string as YAML and the command line give it (``auto``, ``2``, ``0,1``)."""
+
     max_epochs: int = 195
     precision: str = "32-true"
     log_every_n_steps: int = 10
@@ -102,36 +114,101 @@ class EvalConfig:
 
 
 @dataclass(frozen=True)
+class PseudoConfig:
+    """The ``pseudo:`` section: PLOT labels for ``--pseudo plot`` and the PLOT experiments.
+
+    ``cache``: the label-cache folder shared by all workers / ranks (None: WORLD/label_cache);
+    ``window_mode``: ``sequence`` | ``keyframe``; ``window``: frames per window (the paper: 20);
+    ``plot``: the labeler's settings (the YAML holds overrides of its defaults); ``perception``:
+    keyword arguments of :func:`plot_train.perception.registry.build_perception`, as validated by
+    :func:`plot_train.perception.registry.perception_settings` (the registry owns their schema);
+    ``labels_dir``: read pre-made ``plot-train label`` output instead of labeling.
+    Defaults and range checks are :class:`plot_train.pseudo.source.PseudoSettings`' (one source).
+    """
+
+    cache: str | None
+    window_mode: str
+    window: int
+    plot: PlotConfig
+    perception: dict[str, Any]
+    labels_dir: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The section as YAML holds it (``plot`` in full), read back to an equal section."""
+        return {"cache": self.cache, "window_mode": self.window_mode, "window": self.window,
+                "plot": self.plot.to_dict(), "perception": plain_values(self.perception), "labels_dir": self.labels_dir}
+
+
+@dataclass(frozen=True)
+class DemoWorld:
+    """One synthetic world ``plot-train demo`` writes: ``sequences`` sequences drawn from ``seed``,
+    each as ``config`` says (YAML: the :class:`WorldConfig` keys next to ``sequences`` and ``seed``)."""
+
+    sequences: int
+    seed: int
+    config: WorldConfig
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"sequences": self.sequences, "seed": self.seed, **self.config.to_dict()}
+
+
+@dataclass(frozen=True)
+class DemoWorlds:
+    """The ``world:`` section, read by ``plot-train demo`` only: the ``full`` and the ``quick``
+    world, and the training epochs of ``--quick`` (the config's own ``trainer.max_epochs`` otherwise)."""
+
+    full: DemoWorld
+    quick: DemoWorld
+    quick_epochs: int = 4
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"full": self.full.to_dict(), "quick": self.quick.to_dict(), "quick_epochs": self.quick_epochs}
+
+
+@dataclass(frozen=True)
 class TrainConfig:
-    model: dict[str, Any] = field(default_factory=dict)
+    """A whole training config (module docstring); build it with :func:`load_config` /
+    :func:`config_from_dict`, change it with :func:`replace`."""
+
+    model: MonoDETRConfig = field(default_factory=MonoDETRConfig)
     data: DataConfig = field(default_factory=DataConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     optim: OptimConfig = field(default_factory=OptimConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 444
-    # PLOT labels for ``--pseudo plot`` (cache, windows, labeler and perception settings), validated
-    # by :class:`plot_train.pseudo.source.PseudoSettings`; empty = its defaults.
-    pseudo: dict[str, Any] = field(default_factory=dict)
+    pseudo: PseudoConfig = field(default_factory=lambda: pseudo_from_dict(None, "default config"))
     # The synthetic world ``plot-train demo`` writes (configs/demo.yaml); other commands ignore it,
     # so the demo's config also serves ``train`` / ``standalone`` / ``selftrain`` on that world.
-    world: dict[str, Any] = field(default_factory=dict)
+    world: DemoWorlds | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return _plain(dataclasses.asdict(self))
+        """Plain YAML-able values of every field; :func:`config_from_dict` reads them back to an equal config."""
+        simple = {f.name: plain_values(dataclasses.asdict(getattr(self, f.name)))
+                  for f in dataclasses.fields(self) if f.name in _SIMPLE_SECTIONS}
+        return {"model": plain_values(self.model.to_dict()), **simple, "seed": self.seed, "pseudo": self.pseudo.to_dict(),
+                "world": None if self.world is None else self.world.to_dict()}
 
 
-def _plain(v: Any) -> Any:
+def plain_values(v: Any) -> Any:
+    """``v`` as plain YAML-able values: tuples as lists, dicts copied."""
     if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
+        return {k: plain_values(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_plain(x) for x in v]
+        return [plain_values(x) for x in v]
     return v
 
 
-def _build(cls: type, values: Any, where: str) -> Any:
+def _mapping(values: Any, where: str) -> dict[str, Any]:
+    if values is None:
+        return {}
     if not isinstance(values, dict):
-        raise TypeError(f"{where} must be a mapping, got {type(values).__name__}")
+        raise ValueError(f"{where} must be a mapping, got {type(values).__name__}")
+    return dict(values)
+
+
+def _build(cls: type, values: Any, where: str) -> Any:
+    values = _mapping(values, where)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
@@ -146,21 +223,84 @@ def _build(cls: type, values: Any, where: str) -> Any:
         raise ValueError(f"{where}: {e}") from e
 
 
+_SIMPLE_SECTIONS = ("data", "augment", "optim", "trainer", "eval")
 _NESTED = {(TrainConfig, "data"): DataConfig, (TrainConfig, "augment"): AugmentConfig,
            (TrainConfig, "optim"): OptimConfig, (TrainConfig, "trainer"): TrainerConfig,
            (TrainConfig, "eval"): EvalConfig, (DataConfig, "filters"): FilterConfig}
 
 
+def model_from_dict(values: Any, where: str) -> MonoDETRConfig:
+    """The ``model:`` section (:func:`monodetr.config_from_dict`); errors name ``where`` and the key."""
+    from monodetr import config_from_dict as monodetr_config
+
+    try:
+        return monodetr_config(_mapping(values, f"{where}: model"), where=f"{where}: model")
+    except (TypeError, ValueError) as e:
+        # unknown keys name ``where`` already; range checks (``__post_init__``) name the field only
+        raise ValueError(str(e) if where in str(e) else f"{where}: {e}") from e
+
+
+def pseudo_from_dict(values: Any, where: str) -> PseudoConfig:
+    """The ``pseudo:`` section, with the defaults and checks of
+    :class:`plot_train.pseudo.source.PseudoSettings`; errors name ``where`` and the field."""
+    from plot_train.perception.registry import perception_settings
+    from plot_train.plot.config import PlotConfig
+    from plot_train.pseudo.source import PseudoSettings
+
+    settings = PseudoSettings.from_dict(_mapping(values, f"{where}: pseudo"), where=f"{where}: pseudo")
+    plot = PlotConfig.from_dict(_mapping(settings.plot, f"{where}: pseudo.plot"), source=f"{where}: pseudo.plot")
+    perception = perception_settings(_mapping(settings.perception, f"{where}: pseudo.perception"),
+                                     source=f"{where}: pseudo")
+    return PseudoConfig(cache=settings.cache, window_mode=settings.window_mode, window=int(settings.window),
+                        plot=plot, perception=perception, labels_dir=settings.labels_dir)
+
+
+def _demo_world(values: Any, where: str) -> DemoWorld:
+    values = _mapping(values, where)
+    if "sequences" not in values:
+        raise ValueError(f"{where}: missing sequences (how many sequences the world holds)")
+    sequences, seed = values.pop("sequences"), values.pop("seed", 0)
+    known = {f.name for f in dataclasses.fields(WorldConfig)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"unknown key(s) in {where}: {', '.join(unknown)} "
+                         f"(known: sequences, seed, {', '.join(sorted(known))})")
+    try:
+        world = DemoWorld(sequences=int(sequences), seed=int(seed), config=WorldConfig(**values))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where}: {e}") from e
+    if world.sequences < 1:
+        raise ValueError(f"{where}.sequences = {world.sequences}: must be >= 1")
+    return world
+
+
+def world_from_dict(values: Any, where: str) -> DemoWorlds | None:
+    """The demo's ``world:`` section (None when absent or empty); errors name ``where`` and the field."""
+    values = _mapping(values, f"{where}: world")
+    if not values:
+        return None
+    missing = [k for k in ("full", "quick") if k not in values]
+    unknown = sorted(set(values) - {"full", "quick", "quick_epochs"})
+    if missing or unknown:
+        raise ValueError(f"{where}: world needs full: and quick: entries (and optionally quick_epochs:); "
+                         f"missing {missing}, unknown {unknown}")
+    epochs = int(values.get("quick_epochs", 4))
+    if epochs < 1:
+        raise ValueError(f"{where}: world.quick_epochs = {epochs}: must be >= 1")
+    return DemoWorlds(full=_demo_world(values["full"], f"{where}: world.full"),
+                      quick=_demo_world(values["quick"], f"{where}: world.quick"), quick_epochs=epochs)
+
+
 def config_from_dict(values: dict[str, Any], where: str = "config") -> TrainConfig:
-    """Validate a whole config dict (the model section too) -> TrainConfig."""
-    from monodetr import config_from_dict as model_from_dict
-
-    cfg = _build(TrainConfig, dict(values or {}), where)
-    model_from_dict(cfg.model, where=f"{where}: model")  # validate now, fail early
-    if cfg.pseudo:
-        from plot_train.pseudo.source import PseudoSettings
-
-        PseudoSettings.from_dict(cfg.pseudo, where=f"{where}: pseudo")
+    """Validate a whole config dict -> TrainConfig; every section is parsed here, once."""
+    values = _mapping(values, where)
+    typed = {"model": model_from_dict(values.pop("model", None), where),
+             "pseudo": pseudo_from_dict(values.pop("pseudo", None), where),
+             "world": world_from_dict(values.pop("world", None), where)}
+    cfg = dataclasses.replace(_build(TrainConfig, values, where), **typed)
+    if cfg.model.num_classes != len(cfg.data.classes):
+        raise ValueError(f"{where}: model.num_classes is {cfg.model.num_classes} but data.classes has "
+                         f"{len(cfg.data.classes)} names {cfg.data.classes}")
     return cfg
 
 

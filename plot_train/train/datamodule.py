@@ -1,6 +1,9 @@
-"""The LightningDataModule: train (augmented, any label source) and val (real labels) KITTI data sets."""
+"""The LightningDataModule: train (augmented, any label source), val (real labels) and predict
+(any frames, no labels needed) KITTI data sets."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import lightning as L
 import torch
@@ -12,20 +15,25 @@ from plot_train.train.kitti_dataset import KittiDetectionDataset, LabelSource, c
 class KittiDataModule(L.LightningDataModule):
     """cfg: the training config (data / augment / seed sections); train_label_source replaces
     ``label_2`` for training (pseudo-labels); validation always reads ``label_2`` unless
-    ``val_label_source`` is given. ``root`` overrides ``cfg.data.root``."""
+    ``val_label_source`` is given. ``root`` overrides ``cfg.data.root``. ``predict_frames``: what
+    ``trainer.predict`` runs on, a split name or a list of frame ids (None = the validation split)."""
 
     def __init__(self, *, cfg: TrainConfig, root: str | None = None, train_label_source: LabelSource | None = None,
-                 val_label_source: LabelSource | None = None, num_heading_bins: int = 12) -> None:
+                 val_label_source: LabelSource | None = None, num_heading_bins: int = 12,
+                 predict_frames: str | Sequence[str] | None = None) -> None:
         super().__init__()
         self.cfg = cfg
         self.root = root or cfg.data.root
         self.train_label_source = train_label_source
         self.val_label_source = val_label_source
         self.num_heading_bins = num_heading_bins
+        self.predict_frames = predict_frames if predict_frames is None or isinstance(predict_frames, str) \
+            else list(predict_frames)
         self.train_dataset: KittiDetectionDataset | None = None
         self.val_dataset: KittiDetectionDataset | None = None
+        self.predict_dataset: KittiDetectionDataset | None = None
 
-    def _dataset(self, split: str, augment: bool, source: LabelSource | None) -> KittiDetectionDataset:
+    def _dataset(self, split: str | list[str], augment: bool, source: LabelSource | None) -> KittiDetectionDataset:
         d = self.cfg.data
         return KittiDetectionDataset(root=self.root, split=split, resolution=d.resolution, classes=d.classes,
                                      filters=d.filters, augment=self.cfg.augment if augment else None,
@@ -41,8 +49,11 @@ class KittiDataModule(L.LightningDataModule):
 
                 # PLOT labels made on the fly per window (or read from the shared cache)
                 self.train_dataset = PseudoLabelDataset(self.train_dataset, self.train_label_source)
-        if stage in (None, "fit", "validate", "predict") and self.val_dataset is None:
+        if stage in (None, "fit", "validate") and self.val_dataset is None:
             self.val_dataset = self._dataset(self.cfg.data.val_split, False, self.val_label_source)
+        if stage in (None, "predict") and self.predict_dataset is None:
+            frames = self.cfg.data.val_split if self.predict_frames is None else self.predict_frames
+            self.predict_dataset = self._dataset(frames, False, self.val_label_source)
 
     def _loader(self, ds, shuffle: bool) -> torch.utils.data.DataLoader:
         d = self.cfg.data
@@ -59,4 +70,4 @@ class KittiDataModule(L.LightningDataModule):
         return self._loader(self.val_dataset, False)
 
     def predict_dataloader(self):
-        return self._loader(self.val_dataset, False)
+        return self._loader(self.predict_dataset, False)

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from plot_train.data.atomic import atomic_write_json, atomic_write_text
-from plot_train.pseudo.source import build_label_source
+from plot_train.pseudo import build_label_source
 from plot_train.report import Report
 from plot_train.train.config import TrainConfig
 from plot_train.train.standalone import (
@@ -26,10 +26,13 @@ from plot_train.train.standalone import (
 )
 
 
-def label_split(cfg: TrainConfig, split: str, progress: bool = True):
-    """The PLOT label source of ``split`` with every window labeled now; returns (source, counts)."""
-    source = build_label_source(cfg, cfg.data.root, split)
-    counts = source.prefetch(progress=progress)
+def label_split(cfg: TrainConfig, split: str, progress: bool | None = None):
+    """The PLOT label source of ``split`` with every window labeled now; returns (source, counts).
+    ``progress``: a bar over the windows (None: on a terminal only)."""
+    from plot_train.train.console import show_bar
+
+    source = build_label_source(cfg, cfg.data.root, split, pseudo=cfg.pseudo.to_dict())
+    counts = source.prefetch(progress=show_bar(progress))
     return source, counts
 
 
@@ -59,9 +62,9 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
 
     t0 = time.perf_counter()
     if ckpt is None:
-        module, ckpt = fit(cfg, out / "train", train_label_source=train_source)
-        if ckpt is not None:
-            module = load_module(ckpt)
+        trained = fit(cfg, out / "train", train_label_source=train_source)
+        ckpt = trained.last_checkpoint
+        module = load_module(ckpt) if ckpt is not None else trained.module
         report.time("detector training", time.perf_counter() - t0)
     else:
         module = load_module(ckpt)

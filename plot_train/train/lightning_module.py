@@ -70,9 +70,11 @@ class MonoDETRModule(L.LightningModule):
     def on_predict_epoch_start(self) -> None:
         self.predictions = {}
 
-    def predict_step(self, batch: Batch, batch_idx: int) -> None:
+    def predict_step(self, batch: Batch, batch_idx: int) -> list[str]:
+        """Decodes into ``self.predictions``; returns the batch's frame ids (Lightning warns on None)."""
         out = self.model(batch.images, batch.P2)
         self._decode(out, batch)
+        return list(batch.frame_ids)
 
     def configure_optimizers(self):
         hp = self.hparams

@@ -133,9 +133,9 @@ class _DictSource:
 
 
 def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(), round_epochs: int | None = None,
-                  progress: bool = True) -> dict:
+                  progress: bool | None = None) -> dict:
     """R rounds (module docstring). Writes OUT/selftrain.{md,json} and OUT/round_<r>/ checkpoints;
-    returns the per-round table and numbers."""
+    returns the per-round table and numbers. ``progress``: bars (None: on a terminal only)."""
     from plot_train.data.atomic import atomic_write_json, atomic_write_text
     from plot_train.report import Report, markdown_table
     from plot_train.train.config import replace
@@ -163,10 +163,10 @@ def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(),
             merged, stats = merge_predictions(train_source, preds, rule)
             labels_source = dict_source(merged)
         rcfg = cfg if (r == 0 or round_epochs is None) else replace(cfg, "trainer", max_epochs=round_epochs)
-        module, ckpt_r = fit(rcfg, out / f"round_{r}", train_label_source=labels_source,
-                             init_from=ckpt if r > 0 else None, progress=progress)
-        ckpt = ckpt_r
-        module = load_module(ckpt) if ckpt else module
+        trained = fit(rcfg, out / f"round_{r}", train_label_source=labels_source,
+                      init_from=ckpt if r > 0 else None, progress=progress)
+        ckpt = trained.last_checkpoint
+        module = load_module(ckpt) if ckpt else trained.module
         res = evaluate_frames(gt_val, predict(module, cfg, val_ids), classes, ious)
         js = res.to_json()
         c0 = classes[0]

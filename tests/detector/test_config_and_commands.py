@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from monodetr import build_model, config_from_dict, count_parameters
+from monodetr import MonoDETRConfig, build_model, config_from_dict, count_parameters
 
 from plot_train.train.config import load_config
 
@@ -18,7 +18,8 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 @pytest.mark.parametrize("name", ["monodetr_kitti.yaml", "monodetr_small.yaml"])
 def test_shipped_configs_load(name):
     cfg = load_config(CONFIGS / name)
-    m = config_from_dict(cfg.model)
+    m = cfg.model  # parsed once, by load_config
+    assert isinstance(m, MonoDETRConfig) and m == config_from_dict(yaml.safe_load((CONFIGS / name).read_text())["model"])
     assert m.num_classes == len(cfg.data.classes)
     if name == "monodetr_kitti.yaml":  # the official numbers
         assert (m.d_model, m.enc_layers, m.dec_layers, m.nheads, m.dim_feedforward) == (256, 3, 3, 8, 256)
@@ -28,7 +29,7 @@ def test_shipped_configs_load(name):
 
 
 def test_small_config_builds_resnet18():
-    m = build_model(config_from_dict(load_config(CONFIGS / "monodetr_small.yaml").model))
+    m = build_model(load_config(CONFIGS / "monodetr_small.yaml").model)
     n = count_parameters(m)
     assert 11e6 < n["total"] < 14e6 and n["backbone"] == 11176512  # torchvision resnet18 minus fc
 
@@ -89,7 +90,8 @@ def test_last_checkpoint_is_the_last_epoch_not_the_best(synthetic_kitti, tmp_pat
                                  "resolution": [128, 64], "classes": ["Car"], "batch_size": 2, "num_workers": 0},
                         "trainer": {"max_epochs": 3, "log_every_n_steps": 1, "check_val_every_n_epoch": 2},
                         "eval": {"iou_thresholds": [0.5]}})
-    module, last = fit(cfg, tmp_path / "run", progress=False)
+    result = fit(cfg, tmp_path / "run", progress=False)
+    module, last = result.module, result.last_checkpoint
     assert last is not None and last.name == "last.ckpt"
     state = torch.load(str(last), map_location="cpu", weights_only=False)
     assert state["epoch"] == 2  # epochs 0, 1 (validated), 2: the last one, not the validated one
