@@ -32,7 +32,6 @@ def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
         EncodedBoxes,
         build_criterion,
         build_model,
-        config_from_dict,
         count_parameters,
         encode_boxes,
     )
@@ -40,7 +39,7 @@ def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
     from plot_train.train.config import load_config
 
     cfg_all = load_config(config_path)
-    cfg = config_from_dict(cfg_all.model)
+    cfg = cfg_all.model
     W, H = cfg_all.data.resolution
     torch.manual_seed(0)
     model = build_model(cfg).to(device).train()

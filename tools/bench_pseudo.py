@@ -31,10 +31,10 @@ def main() -> None:
     from plot_train.data.synthetic.writer import write_world
     from plot_train.pseudo.dataset import PseudoLabelDataset
     from plot_train.pseudo.source import build_label_source
+    from plot_train.train.build import build_module
     from plot_train.train.config import config_from_dict
     from plot_train.train.datamodule import KittiDataModule
     from plot_train.train.kitti_dataset import collate
-    from plot_train.train.lightning_module import MonoDETRModule
 
     torch.set_num_threads(1)
     tmp = Path(tempfile.mkdtemp(prefix="bench_pseudo_"))
@@ -49,7 +49,7 @@ def main() -> None:
     raw["pseudo"]["perception"]["tracker"] = args.tracker
     cfg = config_from_dict(raw)
     dm = KittiDataModule(cfg=cfg)
-    source = build_label_source(cfg, cfg.data.root, "train")
+    source = build_label_source(cfg, cfg.data.root, "train", pseudo=cfg.pseudo.to_dict())
     base = dm._dataset("train", True, None)
     ds = PseudoLabelDataset(base, source)
     # one sample per window: the first touches an uncached window (miss), the second its cached twin (hit)
@@ -64,7 +64,7 @@ def main() -> None:
         t0 = time.perf_counter()
         ds[idx[1]]
         hit.append(time.perf_counter() - t0)
-    module = MonoDETRModule(model_config=cfg.model, classes=cfg.data.classes)
+    module = build_module(cfg)
     opt = torch.optim.AdamW(module.parameters(), lr=2e-4)
     batch = collate([ds[i] for i in range(cfg.data.batch_size)])
     steps = []
