@@ -198,7 +198,7 @@ class PlotLabelSource:
                 "seconds": round(time.perf_counter() - t0, 1)}
 
 
-def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: dict | None = None) -> PlotLabelSource:
+def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo=None) -> PlotLabelSource:
     """The PLOT label source for the training split of the KITTI object folder ``data_root``.
 
     ``cfg`` is the training config (its ``pseudo`` section is read when ``pseudo`` is None).
@@ -208,6 +208,7 @@ def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo: di
 
     if pseudo is None:
         pseudo = getattr(cfg, "pseudo", None)
+        pseudo = pseudo.to_dict() if hasattr(pseudo, "to_dict") else pseudo  # the typed train section
     settings = PseudoSettings.from_dict(pseudo)
     root = Path(data_root)
     ids = read_split(root, split)
