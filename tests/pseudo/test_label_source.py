@@ -125,3 +125,23 @@ def test_rewritten_world_gets_new_window_keys(world: Path, tmp_path: Path):
     (copy / "world.json").write_text(json.dumps(meta))
     after = synthetic_keyframe_tasks(copy, ids)
     assert all(before[f].identity() != after[f].identity() for f in ids)
+
+
+def test_pseudo_label_dataset_yields_plot_labels_and_names_unlabeled_frames(world: Path, tmp_path: Path):
+    """The training data set over a PLOT source: its targets are the source's labels for the frame
+    (the same boxes, as the label source returns them), and a frame with no PLOT window is refused
+    up front, naming the folder and the frame."""
+    from plot_train.train.pseudo_dataset import PseudoLabelDataset, WindowedLabelSource
+
+    root = world / "object" / "training"
+    src = build_label_source(None, root, "trainval", {"cache": str(tmp_path / "cache"), "perception": PERCEPTION})
+    assert isinstance(src, WindowedLabelSource)
+    ids = sorted(src.specs)
+    ds = PseudoLabelDataset(source=src, root=root, split=ids[:3], resolution=(416, 128), classes=("Car",))
+    assert len(ds) == 3
+    for i, fid in enumerate(ids[:3]):
+        want = [o for o in src(fid) if o.type == "Car"]
+        assert int(ds[i].targets.labels.numel()) <= len(want)  # the filters may drop far / tiny boxes
+    assert sum(int(ds[i].targets.labels.numel()) for i in range(3)) > 0
+    with pytest.raises(KeyError, match="no PLOT window.*999999"):
+        PseudoLabelDataset(source=src, root=root, split=[ids[0], "999999"], resolution=(416, 128), classes=("Car",))
