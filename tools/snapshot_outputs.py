@@ -28,6 +28,7 @@ import argparse
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -107,7 +108,7 @@ def _lidar_boxes(clip: Path, out: Path, py: str, log) -> None:
     _run([py, "-c", code, str(clip), str(out)], log)
 
 
-def run_all(work: Path, skip_demo: bool, shared: Path | None) -> None:
+def run_all(work: Path, skip_demo: bool, shared: Path | None, lidar_boxes: Path | None = None) -> None:
     work.mkdir(parents=True, exist_ok=True)
     bindir = Path(sys.executable).parent
     pt = str(bindir / "plot-train")
@@ -133,7 +134,12 @@ def run_all(work: Path, skip_demo: bool, shared: Path | None) -> None:
         clip = (shared / "kitti_raw_clip") if shared else None
         if clip is not None and clip.is_dir():
             boxes = work / "real_boxes_in"
-            _lidar_boxes(clip, boxes, py, log)
+            if lidar_boxes is not None:
+                # Open3D's threaded RANSAC / DBSCAN in the LiDAR clustering can differ from run to run:
+                # reuse another run's boxes to compare the labeler alone
+                shutil.copytree(lidar_boxes, boxes, dirs_exist_ok=True)
+            else:
+                _lidar_boxes(clip, boxes, py, log)
             _run([pt, "label", "--data", str(clip), "--layout", "kitti-raw", "--out", str(work / "real_boxes"),
                   "--segmenter", "boxes", "--boxes", str(boxes), "--depth", "lidar", "--tracker", "flow",
                   "--pictures"], log)
@@ -166,6 +172,9 @@ def main() -> int:
     ap.add_argument("--skip-demo", action="store_true")
     ap.add_argument("--shared", type=Path, default=Path(os.environ.get(
         "PLOT_TRAIN_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")))
+    ap.add_argument("--lidar-boxes", type=Path, default=None,
+                    help="copy the real clip's LiDAR-cluster 2D boxes from this folder (a previous run's "
+                         "real_boxes_in) instead of computing them")
     ap.add_argument("--compare", nargs=2, type=Path, metavar=("OLD", "NEW"), help="compare two manifests")
     args = ap.parse_args()
     if args.compare:
@@ -173,7 +182,7 @@ def main() -> int:
     if not args.work or not args.manifest:
         ap.error("--work and --manifest are needed (or --compare OLD NEW)")
     work = args.work.resolve()
-    run_all(work, args.skip_demo, args.shared)
+    run_all(work, args.skip_demo, args.shared, args.lidar_boxes)
     m = manifest(work)
     args.manifest.write_text(json.dumps(m, indent=1, sort_keys=True))
     print(f"{len(m)} files fingerprinted under {work} -> {args.manifest}")

@@ -243,7 +243,7 @@ def model_from_dict(values: Any, where: str) -> MonoDETRConfig:
 def pseudo_from_dict(values: Any, where: str) -> PseudoConfig:
     """The ``pseudo:`` section, with the defaults and checks of
     :class:`plot_train.pseudo.source.PseudoSettings`; errors name ``where`` and the field."""
-    from plot_train.perception.registry import perception_settings
+    from plot_train.perception.arguments import perception_settings
     from plot_train.plot.config import PlotConfig
     from plot_train.pseudo.source import PseudoSettings
 

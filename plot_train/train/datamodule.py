@@ -48,7 +48,7 @@ class KittiDataModule(L.LightningDataModule):
         if stage in (None, "fit") and self.train_dataset is None:
             # any label source serves (pseudo.source.LabelSource: PLOT labels made per window or cached)
             self.train_dataset = self._dataset(self.cfg.data.train_split, True, self.train_label_source)
-        if stage in (None, "fit", "validate", "predict") and self.val_dataset is None:
+        if stage in (None, "fit", "validate") and self.val_dataset is None:
             self.val_dataset = self._dataset(self.cfg.data.val_split, False, self.val_label_source)
         if stage in (None, "predict") and self.predict_dataset is None:
             frames = self.cfg.data.val_split if self.predict_frames is None else self.predict_frames

@@ -66,7 +66,7 @@ def test_pseudo_plot_section_passes_the_same_labeler_settings():
     from plot_train.plot.config import PlotConfig
 
     cfg = config_from_dict({"pseudo": {"plot": {"hungarian_iou": 0.5}}})
-    assert cfg.pseudo.plot == PlotConfig(hungarian_iou=0.5)
+    assert cfg.pseudo.plot == PlotConfig().replace(hungarian_iou=0.5)
     assert PlotConfig.from_dict(cfg.pseudo.to_dict()["plot"]).to_dict() == \
         PlotConfig.from_dict({"hungarian_iou": 0.5}).to_dict()
 

@@ -6,37 +6,23 @@ ground truth). The whole bench (label runs included) only under ``-m slow``.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
-import os
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.realclip._helpers import load_tool, shared_data
 
-def _shared_data() -> Path:
-    env = os.environ.get("PLOT_TRAIN_SHARED_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
-
-
-SHARED = _shared_data()
+SHARED = shared_data()
 CLIP = SHARED / "kitti_raw_clip"
 LABELS = SHARED / "kitti_object_labels"
 
 
-def _bench():
-    path = Path(__file__).resolve().parents[2] / "tools" / "bench_real_labels.py"
-    spec = importlib.util.spec_from_file_location("bench_real_labels", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["bench_real_labels"] = mod  # dataclasses look their module up while the class is built
-    spec.loader.exec_module(mod)
-    return mod
 
 
-brl = _bench()
+brl = load_tool("bench_real_labels")
 
 
 def _need(path: Path) -> Path:

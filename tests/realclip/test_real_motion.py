@@ -18,37 +18,24 @@ Figures and the analysis: docs/bench/real_motion.md.
 
 from __future__ import annotations
 
-import importlib.util
-import os
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+
+from tests.realclip._helpers import load_tool, shared_data
 
 FRAMES = 20
 ATE_BOUND_M = 1.0
 RATIO = 3.0
 
 
-def _shared_data() -> Path:
-    env = os.environ.get("PLOT_TRAIN_SHARED_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 
-CLIP = _shared_data() / "kitti_raw_clip"
+CLIP = shared_data() / "kitti_raw_clip"
 
 
-def _bench():
-    path = Path(__file__).resolve().parents[2] / "tools" / "bench_real_motion.py"
-    spec = importlib.util.spec_from_file_location("bench_real_motion", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["bench_real_motion"] = mod  # dataclasses look their module up while the class is built
-    spec.loader.exec_module(mod)
-    return mod
 
 
-brm = _bench()
+brm = load_tool("bench_real_motion")
 
 
 # ------------------------------------------------------------------ no data needed
