@@ -259,7 +259,7 @@ class RunRecorder:
         self.log_window(task, labeled.window, labeled.labels.perception, labeled.labels)
 
     def log_window(self, job, window, perception, labels) -> None:
-        """The ``plot-train label --rerun`` hook: one labeled window (a Job, its Window, WindowPerception, WindowLabels)."""
+        """The ``plot-train label --rerun`` hook: one labeled window (a WindowTask, its Window, WindowPerception, WindowLabels)."""
         if not window.frames:
             return
         key = job.frame_names[0] if job.kind == "keyframe" else None
