@@ -27,6 +27,18 @@ def static_camera_scene():
     return FakeWorld(objs, T=10, speed=0.0)
 
 
+@pytest.fixture(scope="session")
+def world(tmp_path_factory):
+    """A 1-sequence, 12-frame world written by ``plot-train synth`` (the command tests label it; a test
+    module may define its own ``world``)."""
+    out = tmp_path_factory.mktemp("world")
+    from plot_train.cli import main
+
+    assert main(["synth", "--out", str(out), "--sequences", "1", "--frames", "12", "--seed", "5",
+                 "--resolution", "416", "128", "--objects", "6", "--threads", "1"]) == 0
+    return out
+
+
 @pytest.fixture(autouse=True)
 def _quiet():
     with warnings.catch_warnings():

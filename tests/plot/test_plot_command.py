@@ -13,16 +13,6 @@ from plot_train.data.kitti.poses import read_poses
 from plot_train.data.kitti.sidecar import read_sidecar
 
 
-@pytest.fixture(scope="module")
-def world(tmp_path_factory):
-    out = tmp_path_factory.mktemp("world")
-    from plot_train.cli import main
-
-    assert main(["synth", "--out", str(out), "--sequences", "1", "--frames", "12", "--seed", "5",
-                 "--resolution", "416", "128", "--objects", "6", "--threads", "1"]) == 0
-    return out
-
-
 def _label(world, out, *extra):
     from plot_train.cli import main
 

@@ -105,16 +105,6 @@ def test_chain_windows_by_hand():
     assert chain_windows([])[0].shape == (0,)
 
 
-@pytest.fixture(scope="module")
-def world(tmp_path_factory):
-    out = tmp_path_factory.mktemp("world")
-    from plot_train.cli import main
-
-    assert main(["synth", "--out", str(out), "--sequences", "1", "--frames", "12", "--seed", "5",
-                 "--resolution", "416", "128", "--objects", "6", "--threads", "1"]) == 0
-    return out
-
-
 def _outputs(out) -> dict[str, object]:
     """Every output but report.md, JSON with timings dropped (markers hold per-stage seconds)."""
     files = {}
