@@ -197,7 +197,7 @@ def part_loader(a) -> None:
                 for i in range(len(ds)):
                     ds[i]
                 rates[key].append(len(ds) / (time.perf_counter() - t0))
-    windows = len({tuple(sorted(s.identity().items())) for s in specs.values()})
+    windows = len({s.window_key() for s in specs.values()})
     print(f"### Data loader: KittiDetectionDataset + PlotLabelSource ({len(ids)} keyframes in {windows} windows, "
           f"perception {settings.perception['segmenter']}/{settings.perception['depth']}/"
           f"{settings.perception['tracker']}, one process, median of {a.repeats})\n")

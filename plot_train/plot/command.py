@@ -47,19 +47,19 @@ import time
 from pathlib import Path
 
 LAYOUTS = ("synthetic", "kitti-object", "kitti-raw", "kitti-tracking", "kitti360", "video")
-BACKENDS = ("sim", "flow")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``plot-train label`` (cheap: no heavy imports)."""
     from plot_train.perception.arguments import add_perception_arguments
+    from plot_train.perception.registry import SHORTHANDS
     from plot_train.plot.engine_ray import add_engine_arguments
 
     parser.add_argument("--data", required=True, help="dataset folder (synthetic world, KITTI root, video file "
                                                       "or frame folder)")
     parser.add_argument("--layout", required=True, choices=LAYOUTS)
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--backend", default=None, choices=BACKENDS,
+    parser.add_argument("--backend", default=None, choices=SHORTHANDS,
                         help="shorthand: sim = sim segmenter+depth+tracker (synthetic world); flow = OpenCV DIS "
                              "tracker with sim segmenter+depth on a synthetic world, boxes (--boxes) or none + "
                              "lidar depth on real data. Default: sim on a synthetic world, flow elsewhere; "

@@ -318,9 +318,9 @@ def prefill_label_cache(source, engine, progress: bool = True) -> dict[str, Any]
     labeling on the fly), so a later ``train --pseudo plot`` with the same settings finds every window
     as a hit. ``engine`` is a :class:`RayEngine` or a ``SerialEngine``; returns counts for a table.
     """
-    unique: dict[tuple, Any] = {}
+    unique: dict[str, Any] = {}
     for spec in source.specs.values():
-        unique.setdefault(tuple(sorted(spec.identity().items())), spec)
+        unique.setdefault(spec.window_key(), spec)
     counts = {"windows": len(unique), "cache hits": 0, "labeled now": 0, "failed": 0}
     bar = None
     if progress:

@@ -29,6 +29,7 @@ already opened there.
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -239,6 +240,11 @@ class WindowTask:
     def identity(self) -> dict:
         """What names the window's frames in a cache key (not the keyframe: windows are shared)."""
         return self.source.identity()
+
+    def window_key(self) -> str:
+        """:meth:`identity` as one hashable string: the keyframe tasks of one shared window have the
+        same key (group tasks by window with it)."""
+        return json.dumps(self.identity(), sort_keys=True, separators=(",", ":"))
 
     def to_dict(self) -> dict:
         """Plain JSON-able fields; :meth:`from_dict` rebuilds an equal task."""

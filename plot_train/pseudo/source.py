@@ -171,9 +171,9 @@ class PlotLabelSource:
 
     def prefetch(self, progress: bool = True) -> dict[str, Any]:
         """Label every window of ``specs`` now (each once); returns counts for a summary table."""
-        unique: dict[tuple, WindowTask] = {}
+        unique: dict[str, WindowTask] = {}
         for s in self.specs.values():
-            unique.setdefault(tuple(sorted(s.identity().items())), s)
+            unique.setdefault(s.window_key(), s)
         hits = misses = 0
         t0 = time.perf_counter()
         items = list(unique.values())
@@ -219,7 +219,7 @@ def build_label_source(cfg, data_root: str | os.PathLike, split: str, pseudo=Non
             "for KITTI, label the raw drives with `plot-train label --layout kitti-object` and train with --pseudo DIR")
     specs = synthetic_keyframe_tasks(world, ids, mode=settings.window_mode, size=settings.window)
     log.info("PLOT label source: %d frames in %d windows, cache %s", len(ids),
-             len({tuple(sorted(s.identity().items())) for s in specs.values()}), settings.cache or world / "label_cache")
+             len({s.window_key() for s in specs.values()}), settings.cache or world / "label_cache")
     cache = settings.cache if settings.cache is not None else str(world / "label_cache")
     return PlotLabelSource(specs=specs, cache_dir=cache, plot_config=settings.plot,
                            perception=settings.perception, labels_dir=settings.labels_dir)

@@ -101,9 +101,9 @@ def merge_predictions(source: PlotLabelSource, predictions: dict[str, list[Kitti
     """Merged labels of every training keyframe of ``source`` (module docstring), and counts."""
     from plot_train.plot.label_store import body_frame_objects
 
-    by_window: dict[tuple, list[str]] = {}
+    by_window: dict[str, list[str]] = {}
     for fid, spec in source.specs.items():
-        by_window.setdefault(tuple(sorted(spec.identity().items())), []).append(fid)
+        by_window.setdefault(spec.window_key(), []).append(fid)
     stats = MergeStats()
     merged: dict[str, list[KittiObject]] = {}
     for fids in by_window.values():
