@@ -267,16 +267,18 @@ def run_command(cmd: list[str], log_path: Path) -> float:
     return time.perf_counter() - t0
 
 
-def label_command(data: Path, boxes: Path, out: Path) -> list[str]:
-    """The issue's labeler run: kitti-raw layout, given boxes, LiDAR depth, DIS flow tracker."""
-    return [plot_train_exe(), "label", "--data", str(data), "--layout", "kitti-raw", "--segmenter", "boxes",
-            "--boxes", str(boxes), "--depth", "lidar", "--tracker", "flow", "--out", str(out)]
+def label_command(data: Path, boxes: Path, out: Path, config: Path | None = None) -> list[str]:
+    """The issue's labeler run: kitti-raw layout, given boxes, LiDAR depth, DIS flow tracker; ``config``
+    (a ``plot-train label --config`` YAML of PlotConfig keys) switches labeler mechanisms on or off."""
+    cmd = [plot_train_exe(), "label", "--data", str(data), "--layout", "kitti-raw", "--segmenter", "boxes",
+           "--boxes", str(boxes), "--depth", "lidar", "--tracker", "flow", "--out", str(out)]
+    return cmd + (["--config", str(config)] if config is not None else [])
 
 
-def run_label(data: Path, boxes: Path, out: Path) -> float:
+def run_label(data: Path, boxes: Path, out: Path, config: Path | None = None) -> float:
     """Label the clip into a fresh ``out`` (a finished window is never redone, so stale ones go first)."""
     shutil.rmtree(out, ignore_errors=True)
-    return run_command(label_command(data, boxes, out), out.parent / f"{out.name}.log")
+    return run_command(label_command(data, boxes, out, config), out.parent / f"{out.name}.log")
 
 
 def read_run_labels(out: Path, seq_name: str, raw_index: int) -> tuple[list, dict]:
@@ -783,13 +785,13 @@ class SourceRun:
 
 
 def run_source(name: str, seq, data: Path, gt_frames: list[GroundTruthFrame], work: Path,
-               offset: np.ndarray, gate_m: float) -> SourceRun:
+               offset: np.ndarray, gate_m: float, config: Path | None = None) -> SourceRun:
     """Label the clip with the boxes already written under ``work/boxes_<name>`` and score it."""
     from plot_train.data.kitti.poses import read_poses
 
     boxes = work / f"boxes_{name}"
     out = work / f"labels_{name}"
-    seconds = run_label(data, boxes, out)
+    seconds = run_label(data, boxes, out, config)
     scores, scores0, labels, box_iou = [], [], {}, []
     for g in gt_frames:
         objs, side = read_run_labels(out, seq.name, g.raw_index)
@@ -964,7 +966,8 @@ def results_json(seq, gt_frames, offset, runs: list[SourceRun], motion: dict, ar
 
     parked = motion["parked"]
     return {
-        "clip": str(args.clip), "drive": args.drive, "frames": len(seq), "labeled_frames":
+        "clip": str(args.clip), "drive": args.drive, "frames": len(seq),
+        "label_config": None if args.label_config is None else str(args.label_config), "labeled_frames":
             {g.raw_index: g.object_id for g in gt_frames}, "p2_offset_m": offset.tolist(),
         "sources": {r.name: {"label_seconds": r.seconds, "as_written": summ(r.scores),
                              "camera0": summ(r.scores_cam0), "objects": [asdict(s) for s in r.scores],
@@ -998,7 +1001,33 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="frames between ICP keyframes; the first is the reference, others are compared")
     ap.add_argument("--match-gate", type=float, default=2.0, help="m: a no-overlap match's BEV centre distance")
     ap.add_argument("--docs-images", type=Path, default=None, help="also write small PNGs for the docs here")
+    ap.add_argument("--boxes-from", type=Path, default=None,
+                    help="reuse the box folders (boxes_<source>) of an earlier --work folder instead of deriving "
+                         "them again: Open3D's threaded RANSAC / DBSCAN make the LiDAR-cluster boxes vary a little "
+                         "from run to run, so compare labeler changes on the same boxes")
+    ap.add_argument("--label-config", type=Path, default=None,
+                    help="YAML handed to `plot-train label --config` (PlotConfig keys: switch mechanisms)")
     return ap.parse_args(argv)
+
+
+def prepare_boxes(args, seq, gt_frames: list[GroundTruthFrame], work: Path) -> np.ndarray | None:
+    """Write (or copy from ``--boxes-from``) the box folders of the chosen sources under ``work``.
+    Returns the chained frame-to-frame LiDAR ICP poses when the lidar boxes were derived here."""
+    for name in args.sources:
+        shutil.rmtree(work / f"boxes_{name}", ignore_errors=True)
+    if args.boxes_from is not None:
+        for name in args.sources:
+            src = Path(args.boxes_from) / f"boxes_{name}"
+            if not src.is_dir():
+                raise SystemExit(f"--boxes-from {args.boxes_from}: no folder {src.name} (run without it once)")
+            shutil.copytree(src, work / f"boxes_{name}")
+        return None
+    chained = None
+    if "lidar" in args.sources:
+        chained = write_cluster_boxes(seq, work / "boxes_lidar")["poses"]
+    if "gt" in args.sources:
+        write_gt_boxes(seq, gt_frames, work / "boxes_gt", args.empty_box_files)
+    return chained
 
 
 def main(argv=None) -> int:
@@ -1013,14 +1042,9 @@ def main(argv=None) -> int:
     if not gt_frames:
         raise SystemExit(f"none of the clip's frames {raws[0]}-{raws[-1]} is a KITTI object frame of {args.drive}")
     offset = p2_offset_m(Path(seq.meta["drive_dir"]).parent)
-    chained = None
-    for name in args.sources:
-        shutil.rmtree(work / f"boxes_{name}", ignore_errors=True)
-    if "lidar" in args.sources:
-        chained = write_cluster_boxes(seq, work / "boxes_lidar")["poses"]
-    if "gt" in args.sources:
-        write_gt_boxes(seq, gt_frames, work / "boxes_gt", args.empty_box_files)
-    runs = [run_source(s, seq, data, gt_frames, work, offset, args.match_gate) for s in args.sources]
+    chained = prepare_boxes(args, seq, gt_frames, work)
+    config = args.label_config.resolve() if args.label_config is not None else None
+    runs = [run_source(s, seq, data, gt_frames, work, offset, args.match_gate, config) for s in args.sources]
     configs = [KeyframeIcpConfig(keyframe_every=k) for k in args.keyframe_every]
     motion = camera_motion(seq, gt_frames, runs, chained, configs, work)
     copies = draw_pictures(seq, gt_frames, runs, work, args.docs_images)
