@@ -289,3 +289,22 @@ def test_full_bench_run(tmp_path):
     ref = next(v for k, v in rows.items() if k.endswith("(reference)"))
     assert ref["travel_ab_m"] == pytest.approx(res["camera_motion"]["parked"]["travel_m"], abs=0.1)
     assert ref["parked_residual_m"] < 0.15
+
+
+@pytest.mark.realdata
+def test_boxes_from_copies_earlier_boxes_and_names_a_missing_folder(tmp_path):
+    """--boxes-from reuses an earlier work folder's box files byte for byte (no LiDAR clustering:
+    no chained poses), and a folder without that source's boxes is a SystemExit naming it."""
+    seq = brl.load_clip(_need(CLIP), frames=10)
+    paths = brl.BenchPaths(CLIP, _need(LABELS / "label_2.tar.gz"), LABELS / "mapping", brl.DRIVE, tmp_path)
+    gt = brl.load_ground_truth(paths, range(10))
+    brl.write_gt_boxes(seq, gt, tmp_path / "old" / "boxes_gt", empty_other_frames=False)
+    args = brl.parse_args(["--work", str(tmp_path / "new"), "--sources", "gt", "--boxes-from", str(tmp_path / "old")])
+    assert brl.prepare_boxes(args, seq, gt, tmp_path / "new") is None
+    old = sorted((tmp_path / "old" / "boxes_gt").rglob("*.txt"))
+    new = sorted((tmp_path / "new" / "boxes_gt").rglob("*.txt"))
+    assert [p.name for p in new] == [p.name for p in old] == ["0000000007.txt"]
+    assert new[0].read_bytes() == old[0].read_bytes()
+    args = brl.parse_args(["--work", str(tmp_path / "x"), "--sources", "lidar", "--boxes-from", str(tmp_path / "old")])
+    with pytest.raises(SystemExit, match="boxes_lidar"):
+        brl.prepare_boxes(args, seq, gt, tmp_path / "x")
