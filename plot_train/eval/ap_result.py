@@ -6,7 +6,8 @@ where undefined (AOS when a detection has no orientation). Metric names: ``"2d"`
 samplings ``"R40"`` and ``"R11"``. The IoU threshold is given as a number (0.3), the label it is
 written with in reports ("0.3", or the user's "0.30") is kept for the JSON.
 
-JSON layout (``plot-train evaluate --json``, ``standalone.json``), in this key order::
+JSON layout (``plot-train evaluate --json``; the "raw" and per-seed entries of ``standalone.json`` and
+``selftrain.json``, see :mod:`plot_train.eval.seed_stats`), in this key order::
 
     {class: {"3d" | "bev" | "bbox" | "aos": {"R40" | "R11": {iou_label: [easy, mod, hard]}}}}
 

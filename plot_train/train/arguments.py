@@ -93,3 +93,24 @@ def apply_overrides(cfg, args: argparse.Namespace):
     for section, changes in by_section.items():
         cfg = dataclasses.replace(cfg, **changes) if section is None else replace(cfg, section, **changes)
     return cfg
+
+
+def positive_int(text: str) -> int:
+    """A whole number >= 1 (``--seeds``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def add_seed_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--seeds N`` and ``--json OUT`` of the commands that compare raw labels with trained detectors."""
+    parser.add_argument("--seeds", type=positive_int, default=1,
+                        help="train N detectors on the same labels, seeds SEED..SEED+N-1 (initialisation, data "
+                             "order, augmentation); the table shows mean +- sample std; finished seeds are kept "
+                             "on disk and not trained again")
+    parser.add_argument("--json", default=None, metavar="OUT",
+                        help="also write the numbers here: {raw, trained: {mean, std, per_seed}, rounds: [...]}")

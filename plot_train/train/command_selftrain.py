@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from plot_train.train.arguments import add_override_arguments
+from plot_train.train.arguments import add_override_arguments, add_seed_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,6 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refine-score", type=float, default=0.5)
     parser.add_argument("--match-distance", type=float, default=2.0)
     parser.add_argument("--agree-distance", type=float, default=1.5)
+    add_seed_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,7 +35,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = apply_overrides(load_config(args.config), args)
     rule = MergeRule(add_score=args.add_score, refine_score=args.refine_score, match_distance=args.match_distance,
                      agree_distance=args.agree_distance)
-    result = run_selftrain(cfg, Path(args.out), args.rounds, rule=rule, round_epochs=args.round_epochs)
+    result = run_selftrain(cfg, Path(args.out), args.rounds, rule=rule, round_epochs=args.round_epochs,
+                           seeds=args.seeds, json_path=args.json)
     print(result["table"])
     print(f"\nreport: {Path(args.out) / 'report.md'}")
     return 0

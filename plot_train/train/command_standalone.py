@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from plot_train.train.arguments import add_override_arguments
+from plot_train.train.arguments import add_override_arguments, add_seed_arguments
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -15,6 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ckpt", default=None, help="a trained checkpoint; without it the detector is trained first")
     add_override_arguments(parser, helps={"--data": "KITTI object folder of a synthetic world (WORLD/object/training)"})
     parser.add_argument("--classes", nargs="+", default=None, help="classes in the table (default: the config's)")
+    add_seed_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,7 +28,8 @@ def run(args: argparse.Namespace) -> int:
 
     configure_logging()
     cfg = apply_overrides(load_config(args.config), args)
-    result = run_standalone(cfg, Path(args.out), ckpt=args.ckpt, classes=tuple(args.classes) if args.classes else None)
+    result = run_standalone(cfg, Path(args.out), ckpt=args.ckpt, classes=tuple(args.classes) if args.classes else None,
+                            seeds=args.seeds, json_path=args.json)
     print(result["table"])
     print(f"\nreport: {Path(args.out) / 'report.md'}")
     return 0

@@ -22,7 +22,6 @@ from plot_train.train.standalone import (
     pick_frames,
     read_ground_truth,
     standalone_table,
-    summary_numbers,
 )
 
 
@@ -36,18 +35,83 @@ def label_split(cfg: TrainConfig, split: str, progress: bool | None = None):
     return source, counts
 
 
+def seed_json(raw: dict, rounds: list[dict], seeds: list[int], **extra) -> dict:
+    """The ``--json`` layout of ``standalone`` and ``selftrain``: ``{"raw": AP, "trained": summary of
+    the last round, "rounds": [{"labels": AP or summary, "trained": summary, ...}], "seeds": [...],
+    "std": "sample (n - 1)", **extra}``; a summary is ``{"mean", "std", "per_seed"}``
+    (:func:`plot_train.eval.seed_stats.seed_summary`), AP the evaluate command's JSON."""
+    from plot_train.eval.seed_stats import STD_KIND
+
+    return {"raw": raw, "trained": rounds[-1]["trained"], "rounds": rounds, "seeds": seeds, "std": STD_KIND, **extra}
+
+
+JSON_NOTES = {
+    "raw": "the raw PLOT labels of the validation keyframes, scored as a detector against their ground truth",
+    "trained": "the detector of the last round, on the same validation frames (last epoch's weights)",
+    "rounds.labels": "the labels that round trained on, scored against the ground truth of the training keyframes",
+    "seeds": "seed i seeds the detector's initialisation, data order and augmentation; the labels are made once",
+}
+
+
 def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = None,
-                   classes: tuple[str, ...] | None = None, report: Report | None = None) -> dict:
-    """Raw PLOT labels vs the trained detector on the validation frames; writes OUT/standalone.{md,json}
-    and OUT/standalone_bev.png, and returns the table and numbers."""
-    from plot_train.report import markdown_table
-    from plot_train.train.runner import fit, load_module, predict
+                   classes: tuple[str, ...] | None = None, report: Report | None = None, seeds: int = 1,
+                   json_path: str | Path | None = None) -> dict:
+    """Raw PLOT labels vs the detector trained on them with ``seeds`` seeds
+    (:mod:`plot_train.train.seeds`; runs in OUT/seed_<s>/round_0, resumable and shared with
+    ``selftrain``) on the validation
+    frames; writes OUT/standalone.{md,json} (the :func:`seed_json` layout; also to ``json_path``)
+    and OUT/standalone_bev.png (the first seed's boxes), and returns the table and numbers."""
+    from plot_train.eval.seed_stats import seed_summary
+    from plot_train.train.seeds import ValFrames, predictions_of, seed_values
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if ckpt is not None and seeds != 1:
+        raise ValueError(f"--ckpt scores one trained detector; --seeds {seeds} trains {seeds} (give one of them)")
     classes = tuple(classes or [c for c in cfg.data.classes if c in ("Car", "Pedestrian", "Cyclist")])
     own_report = report is None
     report = report or Report("plot-train standalone", out, config=cfg.to_dict())
+    train_source, val_source = _label_both(cfg, report)
+    val_ids = sorted(val_source.specs)
+    raw = {fid: val_source(fid) for fid in val_ids}
+    val = ValFrames(val_ids, read_ground_truth(cfg.data.root, val_ids), classes,
+                    tuple(float(v) for v in cfg.eval.iou_thresholds))
+    t0 = time.perf_counter()
+    runs = [_checkpoint_run(ckpt, cfg, val)] if ckpt is not None else \
+        [_seed_run(cfg, s, out, train_source, val) for s in seed_values(cfg.seed, seeds)]
+    report.time(f"detector training + prediction ({len(runs)} seed{'s' * (len(runs) > 1)})", time.perf_counter() - t0)
+
+    raw_js = evaluate_frames(val.ground_truth, raw, classes, val.ious).to_json()
+    trained = seed_summary([r["val"] for r in runs])
+    train_ids = sorted(train_source.specs)
+    labels_js = evaluate_frames(read_ground_truth(cfg.data.root, train_ids), {f: train_source(f) for f in train_ids},
+                                classes, val.ious).to_json()
+    numbers = seed_json(raw_js, [{"round": 0, "labels": labels_js, "trained": trained}],
+                        [r["seed"] for r in runs], notes=JSON_NOTES, val_frames=len(val_ids),
+                        train_frames=len(train_ids), checkpoints=[r["checkpoint"] for r in runs])
+    if json_path is not None:
+        atomic_write_json(json_path, numbers)
+    atomic_write_json(out / "standalone.json", numbers)
+    rows = [StandaloneRow("raw PLOT labels", False, raw_js),
+            StandaloneRow(f"detector trained on PLOT ({len(runs)} seed{'s' * (len(runs) > 1)})", True,
+                          trained["mean"], trained["std"])]
+    table = "\n\n".join(standalone_table(rows, cls=c, iou=str(val.ious[-1]), with_paper=(c == "Car")) for c in classes)
+    atomic_write_text(out / "standalone.md", table + "\n")
+    gt = val.ground_truth
+    fig = bev_figure(out / "standalone_bev.png", pick_frames(gt, 4), gt, raw, predictions_of(runs[0]))
+    report.add(f"Standalone comparison ({len(val_ids)} validation frames, R40, %; mean ± sample std over "
+               f"seeds {numbers['seeds']})", table)
+    report.add_image("BEV: ground truth (black), raw PLOT labels (orange), trained detector (blue, first seed)", fig)
+    if own_report:
+        report.write()
+    # raw_full / trained_full: the first seed's AP JSON, as before seeds (the ablation tables read them)
+    compat = {"raw_full": raw_js, "trained_full": runs[0]["val"], "checkpoint": runs[0]["checkpoint"]}
+    return {"table": table, "numbers": {**numbers, **compat}, "figure": fig, "checkpoint": runs[0]["checkpoint"]}
+
+
+def _label_both(cfg: TrainConfig, report: Report):
+    """PLOT labels of the training and validation splits (made now or read from the cache)."""
+    from plot_train.report import markdown_table
 
     t0 = time.perf_counter()
     train_source, train_counts = label_split(cfg, cfg.data.train_split)
@@ -56,37 +120,26 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
     report.add("PLOT labeling", markdown_table(["split", *train_counts.keys()],
                                                 [[cfg.data.train_split, *train_counts.values()],
                                                  [cfg.data.val_split, *val_counts.values()]]))
-    val_ids = sorted(val_source.specs)
-    raw = {fid: val_source(fid) for fid in val_ids}
-    gt = read_ground_truth(cfg.data.root, val_ids)
+    return train_source, val_source
 
-    t0 = time.perf_counter()
-    if ckpt is None:
-        trained = fit(cfg, out / "train", train_label_source=train_source)
-        ckpt = trained.last_checkpoint
-        module = load_module(ckpt) if ckpt is not None else trained.module
-        report.time("detector training", time.perf_counter() - t0)
-    else:
-        module = load_module(ckpt)
-    t0 = time.perf_counter()
-    pred = predict(module, cfg, val_ids)
-    report.time("detector prediction (val)", time.perf_counter() - t0)
 
-    ious = tuple(float(v) for v in cfg.eval.iou_thresholds)
-    raw_res = evaluate_frames(gt, raw, classes, ious)
-    pred_res = evaluate_frames(gt, pred, classes, ious)
-    rows = [StandaloneRow("raw PLOT labels", False, raw_res), StandaloneRow("detector trained on PLOT", True, pred_res)]
-    tables = [standalone_table(rows, cls=c, iou=str(ious[-1]), with_paper=(c == "Car")) for c in classes]
-    table = "\n\n".join(tables)
-    fig = bev_figure(out / "standalone_bev.png", pick_frames(gt, 4), gt, raw, pred)
-    numbers = {"raw": {c: summary_numbers(raw_res, c, str(ious[-1])) for c in classes},
-               "trained": {c: summary_numbers(pred_res, c, str(ious[-1])) for c in classes},
-               "raw_full": raw_res.to_json(), "trained_full": pred_res.to_json(),
-               "checkpoint": str(ckpt) if ckpt else None, "val_frames": len(val_ids)}
-    atomic_write_json(out / "standalone.json", numbers)
-    atomic_write_text(out / "standalone.md", table + "\n")
-    report.add(f"Standalone comparison ({len(val_ids)} validation frames, R40, %)", table)
-    report.add_image("BEV: ground truth (black), raw PLOT labels (orange), trained detector (blue)", fig)
-    if own_report:
-        report.write()
-    return {"table": table, "numbers": numbers, "figure": fig, "checkpoint": ckpt}
+def _seed_run(cfg: TrainConfig, seed: int, out: Path, labels, val) -> dict:
+    """One seed of the standalone comparison: round 0 of self-training, in the same folder
+    (OUT/seed_<s>/round_0) under the same key, resumable (:func:`plot_train.train.seeds.train_scored`)."""
+    import dataclasses
+
+    from plot_train.train.seeds import round_dir, round_key, train_scored
+
+    scfg = dataclasses.replace(cfg, seed=seed)
+    return train_scored(scfg, round_dir(out, seed, 0), round_key(0, scfg.to_dict()), labels=labels, val=val)
+
+
+def _checkpoint_run(ckpt: str | Path, cfg: TrainConfig, val) -> dict:
+    """The standalone comparison's detector given as a checkpoint (``--ckpt``): scored, not trained."""
+    from plot_train.data.kitti.labels import format_label_line
+    from plot_train.train import runner
+
+    pred = runner.predict(runner.load_module(ckpt), cfg, val.ids)
+    return {"seed": None, "checkpoint": str(ckpt),
+            "val": evaluate_frames(val.ground_truth, pred, val.classes, val.ious).to_json(),
+            "predictions": {fid: [format_label_line(o) for o in objs] for fid, objs in pred.items()}}

@@ -134,53 +134,114 @@ class _DictSource:
 
 
 def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(), round_epochs: int | None = None,
-                  progress: bool | None = None) -> dict:
-    """R rounds (module docstring). Writes OUT/selftrain.{md,json} and OUT/round_<r>/ checkpoints;
-    returns the per-round table and numbers. ``progress``: bars (None: on a terminal only)."""
+                  progress: bool | None = None, seeds: int = 1, json_path: str | Path | None = None) -> dict:
+    """R rounds (module docstring) for each of ``seeds`` seeds (:mod:`plot_train.train.seeds`).
+
+    Seeds and rounds: **each seed runs its own chain** (OUT/seed_<s>/round_<r>; the standalone
+    comparison is round 0, in the same folders): its round 0
+    trains on the PLOT labels, its round r on the PLOT labels merged with *its own* round r - 1
+    detector's predictions. A round's merged labels therefore differ between seeds, and their
+    label AP is a mean ± std over seeds too (round 0's is the PLOT labels' for every seed, std 0);
+    one chain seeded once would hide how much of a round's gain is the luck of the detector that
+    made its labels. Finished rounds are read from disk (resume). Writes OUT/selftrain.{md,json}
+    (:func:`plot_train.train.experiment.seed_json` layout; also to ``json_path``); returns the
+    table and the numbers. ``progress``: bars (None: on a terminal only)."""
     from plot_train.data.atomic import atomic_write_json, atomic_write_text
     from plot_train.eval.kitti_ap import evaluate_frames
-    from plot_train.report import Report, markdown_table
-    from plot_train.train.config import replace
-    from plot_train.train.experiment import label_split
-    from plot_train.train.runner import fit, load_module, predict
+    from plot_train.eval.seed_stats import seed_summary
+    from plot_train.report import Report
+    from plot_train.train.experiment import JSON_NOTES, label_split, seed_json
+    from plot_train.train.seeds import ValFrames, seed_values
     from plot_train.train.standalone import read_ground_truth
 
     out = Path(out)
-    report = Report(f"plot-train selftrain ({rounds} rounds)", out, config=cfg.to_dict())
+    report = Report(f"plot-train selftrain ({rounds} rounds, {seeds} seed{'s' * (seeds > 1)})", out,
+                    config=cfg.to_dict())
     train_source, _ = label_split(cfg, cfg.data.train_split, progress=progress)
-    train_ids = sorted(train_source.specs)
-    from plot_train.data.kitti.splits import read_split
-
-    val_ids = read_split(cfg.data.root, cfg.data.val_split)
-    gt_val = read_ground_truth(cfg.data.root, val_ids)
-    ious = tuple(float(v) for v in cfg.eval.iou_thresholds)
+    val_source, _ = label_split(cfg, cfg.data.val_split, progress=progress)
     classes = tuple(c for c in cfg.data.classes if c in ("Car", "Pedestrian", "Cyclist"))
-    rows, numbers = [], []
-    labels_source = train_source
-    ckpt = None
+    ious = tuple(float(v) for v in cfg.eval.iou_thresholds)
+    val_ids = sorted(val_source.specs)
+    val = ValFrames(val_ids, read_ground_truth(cfg.data.root, val_ids), classes, ious)
+    train_ids = sorted(train_source.specs)
+    train = ValFrames(train_ids, read_ground_truth(cfg.data.root, train_ids), classes, ious)
+    chains = [_chain(cfg, s, out, rounds, train_source, train, val, rule, round_epochs, progress)
+              for s in seed_values(cfg.seed, seeds)]
+    numbers = []
     for r in range(rounds):
-        stats = MergeStats(kept=sum(len(train_source(f)) for f in train_ids)) if r == 0 else None
-        if r > 0:
-            preds = predict(load_module(ckpt), cfg, train_ids)
-            merged, stats = merge_predictions(train_source, preds, rule)
-            labels_source = dict_source(merged)
-        rcfg = cfg if (r == 0 or round_epochs is None) else replace(cfg, "trainer", max_epochs=round_epochs)
-        trained = fit(rcfg, out / f"round_{r}", train_label_source=labels_source,
-                      init_from=ckpt if r > 0 else None, progress=progress)
-        ckpt = trained.last_checkpoint
-        module = load_module(ckpt) if ckpt else trained.module
-        res = evaluate_frames(gt_val, predict(module, cfg, val_ids), classes, ious)
-        js = res.to_json()
-        c0 = classes[0]
-        rows.append([r, stats.kept, stats.refined, stats.added, *res.ap(c0, "3d", ious[-1], "R40"),
-                     *res.ap(c0, "bev", ious[-1], "R40")])
-        numbers.append({"round": r, "merge": dataclasses.asdict(stats), "val": js, "checkpoint": str(ckpt)})
-    head = ["round", "PLOT labels", "refined", "added",
-            *[f"AP_3D@{ious[-1]} {d}" for d in ("E", "M", "H")], *[f"AP_BEV@{ious[-1]} {d}" for d in ("E", "M", "H")]]
-    table = markdown_table(head, rows)
-    atomic_write_text(out / "selftrain.md", f"Validation AP ({classes[0]}, R40, %) per round\n\n{table}\n")
-    atomic_write_json(out / "selftrain.json", {"rule": dataclasses.asdict(rule), "rounds": numbers})
-    report.add(f"Validation AP per round ({classes[0]}, R40, %)", table)
+        steps = [chain[r] for chain in chains]
+        numbers.append({"round": r, "labels": seed_summary([st["labels"] for st in steps]),
+                        "trained": seed_summary([st["val"] for st in steps]),
+                        "merge": [st["merge"] for st in steps], "checkpoints": [st["checkpoint"] for st in steps]})
+    raw = evaluate_frames(val.ground_truth, {f: val_source(f) for f in val_ids}, classes, ious).to_json()
+    js = seed_json(raw, numbers, seed_values(cfg.seed, seeds), chains="per_seed", rule=dataclasses.asdict(rule),
+                   notes={**JSON_NOTES, "chains": "each seed runs its own chain of rounds: round r's labels "
+                          "merge that seed's round r - 1 predictions (mean / std over seeds)"},
+                   val_frames=len(val_ids), train_frames=len(train_ids))
+    table = selftrain_table(js, classes[0], ious[-1])
+    atomic_write_text(out / "selftrain.md", f"{table}\n")
+    atomic_write_json(out / "selftrain.json", js)
+    if json_path is not None:
+        atomic_write_json(json_path, js)
+    report.add(f"Label and validation AP per round ({classes[0]}, R40, %; mean ± sample std over seeds {js['seeds']})",
+               table)
     report.add("Merge rule", "\n".join(ln.strip() for ln in (__doc__ or "").split("Merge rule", 1)[1].splitlines()))
     report.write()
-    return {"table": table, "rounds": numbers}
+    return {"table": table, "rounds": numbers, "numbers": js}
+
+
+def _chain(cfg, seed: int, out: Path, rounds: int, train_source, train, val, rule: MergeRule,
+           round_epochs: int | None, progress: bool | None) -> list[dict]:
+    """One seed's rounds; each step ``{"labels": AP of its training labels on the training
+    keyframes, "val": the detector's AP, "merge": counts, "checkpoint"}``."""
+    from plot_train.eval.kitti_ap import evaluate_frames
+    from plot_train.train import runner
+    from plot_train.train.config import replace
+    from plot_train.train.seeds import round_dir, round_key, train_scored
+
+    scfg = dataclasses.replace(cfg, seed=seed)
+    steps, ckpt, parent = [], None, None
+    for r in range(rounds):
+        rcfg = scfg if (r == 0 or round_epochs is None) else replace(scfg, "trainer", max_epochs=round_epochs)
+        key = round_key(r, rcfg.to_dict(), dataclasses.asdict(rule), parent)
+        if r == 0:
+            labels = train_source
+            stats = MergeStats(kept=sum(len(train_source(f)) for f in train.ids))
+        else:
+            merged, stats = merge_predictions(train_source, runner.predict(runner.load_module(ckpt), scfg, train.ids),
+                                              rule)
+            labels = dict_source(merged)
+        labels_ap = evaluate_frames(train.ground_truth, {f: labels(f) for f in train.ids}, train.classes,
+                                    train.ious).to_json()
+        res = train_scored(rcfg, round_dir(out, seed, r), key, labels=labels, val=val, init_from=ckpt,
+                           progress=progress, need_checkpoint=r + 1 < rounds)
+        ckpt, parent = res["checkpoint"], key
+        if r + 1 < rounds and (ckpt is None or not Path(ckpt).is_file()):
+            raise ValueError(f"{round_dir(out, seed, r)}: no last checkpoint ({ckpt}) for round {r + 1} to start from")
+        steps.append({"labels": labels_ap, "val": res["val"], "merge": dataclasses.asdict(stats), "checkpoint": ckpt})
+    return steps
+
+
+def selftrain_table(js: dict, cls: str, iou: float) -> str:
+    """Round | labels AP_3D@iou E/M/H (training keyframes) | detector AP_3D@iou E/M/H and AP_BEV@iou
+    E/M/H (validation), each ``mean ± std`` over seeds, with the raw labels' validation AP first."""
+    from plot_train.eval.ap_result import APResult
+    from plot_train.eval.seed_stats import mean_std_cells
+    from plot_train.report import markdown_table
+
+    def cells(summary: dict | None, metric: str) -> list[str]:
+        if summary is None:
+            return ["", "", ""]
+        if "mean" not in summary:  # a plain AP JSON (one evaluation)
+            return mean_std_cells(APResult.from_json(summary).ap(cls, metric, iou, "R40"), None)
+        std = None if summary["std"] is None else APResult.from_json(summary["std"]).ap(cls, metric, iou, "R40")
+        return mean_std_cells(APResult.from_json(summary["mean"]).ap(cls, metric, iou, "R40"), std)
+
+    d = ("E", "M", "H")
+    head = ["round", *[f"labels AP_3D@{iou} {x}" for x in d], *[f"detector AP_3D@{iou} {x}" for x in d],
+            *[f"detector AP_BEV@{iou} {x}" for x in d]]
+    rows = [["raw PLOT labels (val frames, as a detector)", "", "", "", *cells(js["raw"], "3d"),
+             *cells(js["raw"], "bev")]]
+    for rd in js["rounds"]:
+        rows.append([rd["round"], *cells(rd["labels"], "3d"), *cells(rd["trained"], "3d"), *cells(rd["trained"], "bev")])
+    return markdown_table(head, rows)

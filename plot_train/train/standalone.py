@@ -14,7 +14,6 @@ import numpy as np
 
 from plot_train.data.kitti.labels import read_label_file
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.eval.kitti_ap import KittiEvalResult
 
 PAPER_TAB5_KITTI = {  # the paper's Tab. 5, KITTI rows (Car, R40): AP_3D@0.3 E/M/H, AP_BEV@0.3 E/M/H
     "raw PLOT labels": ([59.82, 51.00, 45.40], [62.41, 54.18, 48.44]),
@@ -29,35 +28,38 @@ def read_ground_truth(root: str | Path, ids: list[str]) -> dict[str, list[KittiO
 
 @dataclass
 class StandaloneRow:
-    """One row of the comparison: ``name``, whether a detector was trained, and its result."""
+    """One row of the comparison: ``name``, whether a detector was trained, and its AP JSON
+    (:meth:`plot_train.eval.ap_result.APResult.to_json`): ``mean`` over seeds (or the one run),
+    ``std`` over seeds in the same shape (None: one run, no spread)."""
 
     name: str
     trained: bool
-    result: KittiEvalResult
+    mean: dict
+    std: dict | None = None
 
 
 def standalone_table(rows: list[StandaloneRow], cls: str = "Car", iou: str = "0.3", with_paper: bool = True) -> str:
-    """Tab. 5 (top) layout: Train | AP_3D@iou E/M/H | AP_BEV@iou E/M/H (R40, %), plus the paper's rows."""
+    """Tab. 5 (top) layout: Train | AP_3D@iou E/M/H | AP_BEV@iou E/M/H (R40, %), each cell
+    ``mean ± std`` over seeds (the mean alone for one run), plus the paper's rows."""
+    from plot_train.eval.ap_result import APResult
+    from plot_train.eval.seed_stats import mean_std_cells
+
     head = ["", "Train"] + [f"AP_3D@{iou} {d}" for d in ("Easy", "Mod.", "Hard")] + \
         [f"AP_BEV@{iou} {d}" for d in ("Easy", "Mod.", "Hard")]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-
-    def fmt(v):
-        return "-" if v is None else f"{v:.2f}"
-
     for r in rows:
-        vals = r.result.ap(cls, "3d", float(iou), "R40") + r.result.ap(cls, "bev", float(iou), "R40")
-        lines.append(f"| {r.name} ({cls}) | {'yes' if r.trained else 'no'} | " + " | ".join(fmt(v) for v in vals) + " |")
+        mean = APResult.from_json(r.mean, f"{r.name}: mean AP")
+        std = None if r.std is None else APResult.from_json(r.std, f"{r.name}: std AP")
+        cells = []
+        for metric in ("3d", "bev"):
+            m = mean.ap(cls, metric, float(iou), "R40")
+            cells += mean_std_cells(m, None if std is None else std.ap(cls, metric, float(iou), "R40"))
+        lines.append(f"| {r.name} ({cls}) | {'yes' if r.trained else 'no'} | " + " | ".join(cells) + " |")
     if with_paper and cls == "Car" and iou == "0.3":
         for name, (ap3d, apbev) in PAPER_TAB5_KITTI.items():
             trained = "yes" if "trained" in name else "no"
             lines.append(f"| paper, KITTI: {name} | {trained} | " + " | ".join(f"{v:.2f}" for v in ap3d + apbev) + " |")
     return "\n".join(lines)
-
-
-def summary_numbers(result: KittiEvalResult, cls: str = "Car", iou: str = "0.3") -> dict[str, list[float | None]]:
-    return {"AP_3D": list(result.ap(cls, "3d", float(iou), "R40")),
-            "AP_BEV": list(result.ap(cls, "bev", float(iou), "R40"))}
 
 
 def _bev_boxes(ax, objs: list[KittiObject], color: str, style: str, label: str, classes: tuple[str, ...]) -> None:

@@ -195,7 +195,7 @@ def test_plot_commands_go_through_fit(fits, synthetic_kitti, tmp_path, command):
               "--batch-size", "3"])
     (got, out, kwargs), = fits
     assert (got.trainer.max_epochs, got.data.batch_size) == (5, 3)
-    assert out == tmp_path / "run" / ("round_0" if command == "selftrain" else "train")
+    assert out == tmp_path / "run" / "seed_0" / "round_0"  # standalone is self-training's round 0
     assert isinstance(kwargs["train_label_source"], _NoLabels)
 
 
@@ -209,7 +209,7 @@ def test_demo_goes_through_fit(fits, monkeypatch, tmp_path):
     (got, out, _), = fits
     assert got.trainer.max_epochs == 20 and got.trainer.check_val_every_n_epoch == 20  # demo.yaml quick_epochs
     assert got.data.root == str(tmp_path / "demo" / "world" / "object" / "training")
-    assert got.pseudo.cache == str(tmp_path / "demo" / "label_cache") and out == tmp_path / "demo" / "train"
+    assert got.pseudo.cache == str(tmp_path / "demo" / "label_cache") and out == tmp_path / "demo" / "seed_0" / "round_0"
 
 
 def test_ablation_standalone_goes_through_fit(fits, monkeypatch, tmp_path):
