@@ -61,7 +61,13 @@ class ResNetBackbone(nn.Module):
         self.channels = _CHANNELS[name]
 
     def forward(self, images: Tensor) -> list[Tensor]:
-        """images (B, 3, H, W) normalised -> [C8 (B, c2, H/8, W/8), C16, C32]."""
+        """images (B, 3, H, W) normalised -> [C8 (B, c2, H/8, W/8), C16, C32].
+
+        The input takes the memory format of the weights: after ``backbone.to(memory_format=
+        torch.channels_last)`` every convolution runs NHWC (no layout reorder per layer); the
+        values are the same up to float rounding."""
+        if self.stem[0].weight.is_contiguous(memory_format=torch.channels_last) and self.stem[0].weight.shape[-1] > 1:
+            images = images.contiguous(memory_format=torch.channels_last)
         c8 = self.layer2(self.stem(images))
         c16 = self.layer3(c8)
         c32 = self.layer4(c16)

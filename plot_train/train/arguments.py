@@ -26,6 +26,16 @@ def batch_limit(text: str) -> int | float:
     return value
 
 
+def on_off(text: str) -> bool:
+    """A switch's value: on / true / 1 or off / false / 0."""
+    value = text.strip().lower()
+    if value in ("on", "true", "1", "yes"):
+        return True
+    if value in ("off", "false", "0", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+
+
 @dataclass(frozen=True)
 class Override:
     """``flag`` sets ``section.field`` of the config (``section`` None: a top-level field)."""
@@ -54,6 +64,8 @@ OVERRIDES: tuple[Override, ...] = (
     Override("--strategy", "trainer", "strategy", str, "Trainer strategy (auto, ddp, ...)"),
     Override("--precision", "trainer", "precision", str, "Trainer precision (32-true, 16-mixed, bf16-mixed)"),
     Override("--seed", None, "seed", int, "seed of every random draw (seed)"),
+    Override("--channels-last", "speed", "channels_last", on_off, "on|off: NHWC backbone (speed.channels_last)"),
+    Override("--fused-optimizer", "speed", "fused_optimizer", on_off, "on|off: fused AdamW (speed.fused_optimizer)"),
 )
 
 

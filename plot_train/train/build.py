@@ -30,13 +30,15 @@ def monitor_key(cfg: TrainConfig) -> str:
 
 
 def build_module(cfg: TrainConfig):
-    """The :class:`~plot_train.train.lightning_module.MonoDETRModule` of ``cfg`` (model, classes, optimiser)."""
+    """The :class:`~plot_train.train.lightning_module.MonoDETRModule` of ``cfg`` (model, classes,
+    optimiser, speed switches)."""
     from plot_train.train.lightning_module import MonoDETRModule
 
     o = cfg.optim
     # a plain dict, not the dataclass: it is what the checkpoint's hyper-parameters keep
     return MonoDETRModule(model_config=plain_values(cfg.model.to_dict()), classes=cfg.data.classes, lr=o.lr,
-                          weight_decay=o.weight_decay, decay_rate=o.decay_rate, decay_epochs=o.decay_epochs)
+                          weight_decay=o.weight_decay, decay_rate=o.decay_rate, decay_epochs=o.decay_epochs,
+                          channels_last=cfg.speed.channels_last, fused_optimizer=cfg.speed.fused_optimizer)
 
 
 def build_datamodule(cfg: TrainConfig, *, train_label_source=None, predict_frames: str | Sequence[str] | None = None):

@@ -1,7 +1,8 @@
 """The training configuration file (YAML): named sections, each a validated dataclass.
 
 Sections: ``model`` (:class:`monodetr.MonoDETRConfig`), ``data``, ``augment``, ``optim``, ``trainer``,
-``eval``, ``pseudo`` (PLOT labels), ``world`` (the demo's synthetic world), plus ``seed``. Each is
+``eval``, ``speed`` (switches that change speed, not results), ``pseudo`` (PLOT labels), ``world``
+(the demo's synthetic world), plus ``seed``. Each is
 parsed here once into a frozen dataclass; unknown keys and bad values anywhere are errors that name
 the file and the field.
 Defaults are MonoDETR's KITTI recipe (``configs/monodetr.yaml`` and ``kitti_dataset.py``).
@@ -104,6 +105,18 @@ class TrainerConfig:
 
 
 @dataclass(frozen=True)
+class SpeedConfig:
+    """CPU / GPU speed switches that leave the results unchanged up to float rounding (tested in
+    tests/detector/test_speed_switches.py; measured by tools/bench_detector.py --ab):
+    ``channels_last``: the backbone's weights and input in NHWC memory order (oneDNN / cuDNN
+    convolutions without layout reorders); ``fused_optimizer``: AdamW as one fused kernel over all
+    parameters instead of a loop of element-wise ops per tensor (``torch.optim.AdamW(fused=True)``)."""
+
+    channels_last: bool = False
+    fused_optimizer: bool = False
+
+
+@dataclass(frozen=True)
 class EvalConfig:
     """Validation KITTI AP: IoU thresholds (the paper reports 0.5 and 0.3) for every class."""
 
@@ -176,6 +189,7 @@ class TrainConfig:
     optim: OptimConfig = field(default_factory=OptimConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
     seed: int = 444
     pseudo: PseudoConfig = field(default_factory=lambda: pseudo_from_dict(None, "default config"))
     # The synthetic world ``plot-train demo`` writes (configs/demo.yaml); other commands ignore it,
@@ -223,10 +237,10 @@ def _build(cls: type, values: Any, where: str) -> Any:
         raise ValueError(f"{where}: {e}") from e
 
 
-_SIMPLE_SECTIONS = ("data", "augment", "optim", "trainer", "eval")
+_SIMPLE_SECTIONS = ("data", "augment", "optim", "trainer", "eval", "speed")
 _NESTED = {(TrainConfig, "data"): DataConfig, (TrainConfig, "augment"): AugmentConfig,
            (TrainConfig, "optim"): OptimConfig, (TrainConfig, "trainer"): TrainerConfig,
-           (TrainConfig, "eval"): EvalConfig, (DataConfig, "filters"): FilterConfig}
+           (TrainConfig, "eval"): EvalConfig, (TrainConfig, "speed"): SpeedConfig, (DataConfig, "filters"): FilterConfig}
 
 
 def model_from_dict(values: Any, where: str) -> MonoDETRConfig:

@@ -17,14 +17,17 @@ class MonoDETRModule(L.LightningModule):
     """Training / validation / prediction of the detector.
 
     model_config: the ``model`` section (dict, validated by :func:`monodetr.config_from_dict`);
-    classes: class names in label order; optim: lr, weight_decay, decay_rate, decay_epochs.
+    classes: class names in label order; optim: lr, weight_decay, decay_rate, decay_epochs;
+    ``channels_last`` / ``fused_optimizer``: the speed switches of
+    :class:`plot_train.train.config.SpeedConfig` (results equal up to float rounding).
     Validation and prediction steps store KITTI objects per frame in ``self.predictions``
     (frame id -> objects of the original image), read by the AP callback and the predict command.
     """
 
     def __init__(self, *, model_config: dict[str, Any], classes: tuple[str, ...], lr: float = 2e-4,
                  weight_decay: float = 1e-4, decay_rate: float = 0.1,
-                 decay_epochs: tuple[int, ...] = (125, 165)) -> None:
+                 decay_epochs: tuple[int, ...] = (125, 165), channels_last: bool = False,
+                 fused_optimizer: bool = False) -> None:
         super().__init__()
         self.save_hyperparameters()
         self.model_cfg = config_from_dict(model_config)
@@ -33,6 +36,8 @@ class MonoDETRModule(L.LightningModule):
                              f"{len(classes)} names {tuple(classes)}")
         self.classes = tuple(classes)
         self.model = build_model(self.model_cfg)
+        if channels_last:  # the backbone follows its weights' memory format (monodetr.backbone)
+            self.model.backbone.to(memory_format=torch.channels_last)
         self.criterion = build_criterion(self.model_cfg)
         self.predictions: dict[str, list[KittiObject]] = {}
 
@@ -79,6 +84,8 @@ class MonoDETRModule(L.LightningModule):
     def configure_optimizers(self):
         hp = self.hparams
         params = [p for p in self.model.parameters() if p.requires_grad]
-        opt = torch.optim.AdamW(params, lr=hp.lr, weight_decay=hp.weight_decay)
+        # fused: one kernel over all tensors; None keeps PyTorch's default (a per-tensor loop on CPU)
+        opt = torch.optim.AdamW(params, lr=hp.lr, weight_decay=hp.weight_decay,
+                                fused=True if hp.fused_optimizer else None)
         sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(hp.decay_epochs), gamma=hp.decay_rate)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
