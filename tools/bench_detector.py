@@ -7,6 +7,15 @@ frames (loss per step, then KITTI AP on those frames).
 
     OMP_NUM_THREADS=2 .venv/bin/python tools/bench_detector.py [--configs configs/monodetr_small.yaml ...]
         [--batch 2] [--iters 5] [--overfit-steps 400]
+
+Old vs new in one process (``--ab``): the config as it is ("old") and with the ``speed:`` switches
+named ("new", e.g. ``--ab channels_last fused_optimizer``) built from the same weights, their
+training steps interleaved (old, new, old, new, ...) so that both see the same machine load;
+median wall and CPU seconds per image of each, the ratio, and both loss curves. ``--profile N``
+adds torch.profiler's top-N operator table of the new variant's steps (where the time goes).
+
+    OMP_NUM_THREADS=2 .venv/bin/python tools/bench_detector.py --configs --ab-config configs/monodetr_small.yaml \
+        --ab channels_last fused_optimizer --batch 4 --iters 5 --profile 15
 """
 
 from __future__ import annotations
@@ -80,6 +89,83 @@ def measure(config_path: str, batch: int, iters: int, device: str) -> dict:
     return res
 
 
+def _ab_variant(cfg_all, speed: dict, batch: int):
+    """One variant's training step closure (module built through plot_train.train.build, seed 0)."""
+    import dataclasses
+
+    import torch
+    from lightning.pytorch import seed_everything
+    from monodetr import encode_boxes
+
+    from plot_train.train.build import build_module
+    from plot_train.train.config import SpeedConfig
+
+    cfg = dataclasses.replace(cfg_all, speed=SpeedConfig(**speed))
+    seed_everything(0, verbose=False)
+    module = build_module(cfg).train()
+    opt = module.configure_optimizers()["optimizer"]
+    W, H = cfg.data.resolution
+    f = 721.5 * W / 1242
+    P2 = torch.tensor([[f, 0, W / 2, 0.06 * f], [0, f, H / 2, 0], [0, 0, 1, 0]]).expand(batch, 3, 4)
+    g = torch.Generator().manual_seed(0)
+    images = torch.randn(batch, 3, H, W, generator=g)
+    t = encode_boxes(labels=torch.tensor([0, 0]), location=torch.tensor([[1.0, 1.6, 15.0], [-4.0, 1.6, 25.0]]),
+                     dims=torch.tensor([[1.5, 1.6, 3.9]] * 2), ry=torch.tensor([0.3, 1.2]),
+                     boxes2d_px=torch.tensor([[W * 0.5, H * 0.45, W * 0.6, H * 0.65],
+                                              [W * 0.2, H * 0.45, W * 0.26, H * 0.56]]),
+                     P2=P2[0], image_size=(H, W), heading=module.model.heading_coder)
+    targets = [t] * batch
+
+    def step() -> float:
+        out = module.model(images, P2)
+        loss = module.criterion(out, targets, H).total
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        return float(loss.detach())
+
+    return step
+
+
+def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profile: int) -> None:
+    """Old (switches off) vs new (``switches`` on), interleaved; prints a markdown table."""
+    import torch
+
+    from plot_train.train.config import load_config
+
+    cfg_all = load_config(config_path)
+    variants = {"old": _ab_variant(cfg_all, {}, batch), "new": _ab_variant(cfg_all, dict.fromkeys(switches, True), batch)}
+    wall: dict = {k: [] for k in variants}
+    cpu: dict = {k: [] for k in variants}
+    losses: dict = {k: [] for k in variants}
+    for i in range(iters + 1):
+        for name, step in variants.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            losses[name].append(step())
+            if i > 0:  # the first step warms up allocators and kernels
+                wall[name].append((time.perf_counter() - t0) / batch)
+                cpu[name].append((time.process_time() - c0) / batch)
+    print("| variant | speed switches | fwd+bwd+AdamW wall s/image (median) | images/s | CPU s/image | losses |")
+    print("|---|---|---|---|---|---|")
+    for name in variants:
+        sw = ", ".join(switches) if name == "new" else "(none)"
+        w = statistics.median(wall[name])
+        print(f"| {name} | {sw} | {w:.3f} | {1 / w:.2f} | {statistics.median(cpu[name]):.3f} | "
+              f"{', '.join(f'{v:.4f}' for v in losses[name])} |")
+    ratio = statistics.median(wall["old"]) / statistics.median(wall["new"])
+    print(f"\nnew / old images/s: {ratio:.2f}x; {config_path}, batch {batch}, {iters} interleaved steps each after one "
+          f"warm-up, torch threads {torch.get_num_threads()}, load average {os.getloadavg()[0]:.1f} at the end "
+          f"({os.cpu_count()} CPUs)")
+    if profile:
+        from torch.profiler import ProfilerActivity
+        from torch.profiler import profile as torch_profile
+
+        with torch_profile(activities=[ProfilerActivity.CPU]) as prof:
+            for _ in range(2):
+                variants["new"]()
+        print("\n" + prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=profile))
+
+
 def overfit_curve(steps: int) -> tuple[list[tuple], dict]:
     import tempfile
 
@@ -107,8 +193,15 @@ def main() -> int:
     p.add_argument("--iters", type=int, default=5)
     p.add_argument("--device", default="cpu")
     p.add_argument("--overfit-steps", type=int, default=0)
+    p.add_argument("--ab", nargs="*", default=None, metavar="SWITCH",
+                   help="old vs new in one run: the speed: switches the new variant turns on")
+    p.add_argument("--ab-config", default="configs/monodetr_small.yaml")
+    p.add_argument("--profile", type=int, default=0, help="with --ab: top-N operator table of the new variant")
     p.add_argument("--_child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args()
+    if a.ab is not None:
+        run_ab(a.ab_config, a.ab, a.batch, a.iters, a.profile)
+        return 0
     if a._child:
         print(json.dumps(measure(a._child, a.batch, a.iters, a.device)))
         return 0
