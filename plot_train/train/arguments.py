@@ -26,6 +26,16 @@ def batch_limit(text: str) -> int | float:
     return value
 
 
+def on_off(text: str) -> bool:
+    """A switch's value: on / true / 1 or off / false / 0."""
+    value = text.strip().lower()
+    if value in ("on", "true", "1", "yes"):
+        return True
+    if value in ("off", "false", "0", "no"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected on or off, got {text!r}")
+
+
 @dataclass(frozen=True)
 class Override:
     """``flag`` sets ``section.field`` of the config (``section`` None: a top-level field)."""
@@ -54,6 +64,8 @@ OVERRIDES: tuple[Override, ...] = (
     Override("--strategy", "trainer", "strategy", str, "Trainer strategy (auto, ddp, ...)"),
     Override("--precision", "trainer", "precision", str, "Trainer precision (32-true, 16-mixed, bf16-mixed)"),
     Override("--seed", None, "seed", int, "seed of every random draw (seed)"),
+    Override("--channels-last", "speed", "channels_last", on_off, "on|off: NHWC backbone (speed.channels_last)"),
+    Override("--fused-optimizer", "speed", "fused_optimizer", on_off, "on|off: fused AdamW (speed.fused_optimizer)"),
 )
 
 
@@ -93,3 +105,24 @@ def apply_overrides(cfg, args: argparse.Namespace):
     for section, changes in by_section.items():
         cfg = dataclasses.replace(cfg, **changes) if section is None else replace(cfg, section, **changes)
     return cfg
+
+
+def positive_int(text: str) -> int:
+    """A whole number >= 1 (``--seeds``)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {value}")
+    return value
+
+
+def add_seed_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--seeds N`` and ``--json OUT`` of the commands that compare raw labels with trained detectors."""
+    parser.add_argument("--seeds", type=positive_int, default=1,
+                        help="train N detectors on the same labels, seeds SEED..SEED+N-1 (initialisation, data "
+                             "order, augmentation); the table shows mean +- sample std; finished seeds are kept "
+                             "on disk and not trained again")
+    parser.add_argument("--json", default=None, metavar="OUT",
+                        help="also write the numbers here: {raw, trained: {mean, std, per_seed}, rounds: [...]}")
