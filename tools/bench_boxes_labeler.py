@@ -77,7 +77,7 @@ def main() -> None:
         from plot_train.cli import main as cli
 
         cli(["synth", "--out", str(world), "--sequences", str(args.sequences), "--frames", str(args.frames),
-             "--seed", str(args.seed), "--resolution", "621", "188", "--objects", "14"])
+             "--seed", str(args.seed), "--resolution", "621", "188", "--objects", "14", "--scene", "classic"])
     boxes_dir = write_box_files(world, work / "boxes")
     common = dict(depth="sim", tracker="sim", world=world, depth_options={"preset": args.depth_preset},
                   tracker_options={"preset": args.depth_preset})

@@ -92,7 +92,7 @@ def main() -> None:
         world = Path(args.work) / f"world_{seed}"
         if not (world / "world.json").is_file():
             cli(["synth", "--out", str(world), "--sequences", "8", "--frames", "42", "--seed", str(seed),
-                 "--resolution", "621", "188", "--objects", "14"])
+                 "--resolution", "621", "188", "--objects", "14", "--scene", "classic"])
         for preset in args.presets:
             perception = build_perception(segmenter="sim", depth="sim", tracker="sim", world=world,
                                           segmenter_options={"preset": preset}, depth_options={"preset": preset},

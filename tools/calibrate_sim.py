@@ -1,7 +1,7 @@
 """Calibrate / check the simulated perception presets against the paper's anchors.
 
     OMP_NUM_THREADS=2 .venv/bin/python tools/calibrate_sim.py [--world DIR] [--sequences 3]
-        [--frames 30] [--resolution 621 188] [--seed 100] [--presets default clean ...]
+        [--frames 30] [--resolution 621 188] [--scene dense] [--seed 900] [--ate] [--presets default clean ...]
 
 Writes a synthetic world (unless --world names one), then measures on every frame:
   * depth RMSE / AbsRel of SimDepth on pixels with GT depth in (0, 80] m (the paper's Tab. 6
@@ -9,7 +9,9 @@ Writes a synthetic world (unless --world names one), then measures on every fram
   * single-frame detection recall of SimSegmenter by range of the object's depth z
     (0-30, 30-50, 50+ m; labeled objects, DontCare excluded): a GT object is found when a
     returned mask has IoU >= 0.5 with its visible mask (anchor: 66 / 60 / 48 %);
-  * false positives per frame and the share of class flips among found objects.
+  * false positives per frame and the share of class flips among found objects;
+  * with --ate: PLOT's own camera-motion ATE per 20-frame window (``pose_ate``; paper 0.204 m).
+The default seed 900 is held out: no test, bench world or the tuning (seed 700) uses it.
 Prints markdown tables.
 """
 
@@ -76,14 +78,47 @@ def measure(world: Path, preset: str, seed: int = 0) -> dict:
     }
 
 
+def pose_ate(world: Path, preset: str, window: int = 20, seed: int = 0) -> dict:
+    """PLOT's own camera motion (Eq. 4 on the preset's segmenter, depth and tracker, default
+    PlotConfig) on every ``window``-frame window of ``world``: per window the RMSE over its frames
+    of the camera-position error (m) against the truth, both relative to the window's first frame."""
+    from plot_train.data.synthetic.loader import list_sequences, load_truth, sequence_windows
+    from plot_train.perception.sim import sim_perception
+    from plot_train.plot.config import PlotConfig
+    from plot_train.plot.pipeline import background_camera_motion, depths_for_tracks, run_perception
+
+    per = sim_perception(world, preset, seed)
+    cfg = PlotConfig()
+    rmse = []
+    for name in list_sequences(world):
+        truth = load_truth(world, name)
+        for w in sequence_windows(world, name, window):
+            if len(w.frames) < window:
+                continue
+            wp = run_perception(w, per, cfg)
+            cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths), np.asarray(w.frames[0].K),
+                                          cfg.camera, with_scale=cfg.with_scale, seed=cfg.seed)
+            ids = [f.key[1] for f in w.frames]
+            P = truth.poses[ids]
+            rel = np.linalg.inv(P[0]) @ P
+            err = np.linalg.norm(cm.cam_to_ref[:, :3, 3] - rel[:, :3, 3], axis=1)
+            rmse.append(float(np.sqrt(np.mean(err**2))))
+    r = np.array(rmse)
+    return {"windows": len(r), "mean": float(r.mean()) if len(r) else float("nan"),
+            "median": float(np.median(r)) if len(r) else float("nan")}
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--world", type=Path, default=None, help="an existing synthetic world folder")
     p.add_argument("--sequences", type=int, default=3)
     p.add_argument("--frames", type=int, default=30)
     p.add_argument("--resolution", type=int, nargs=2, default=[621, 188])
-    p.add_argument("--objects", type=int, default=16)
-    p.add_argument("--seed", type=int, default=100)
+    p.add_argument("--objects", type=int, default=16, help="classic scene only")
+    p.add_argument("--scene", choices=["dense", "classic"], default="dense")
+    p.add_argument("--seed", type=int, default=900,
+                   help="world seed (default 900: held out from the tests' and the bench's seeds; 700 tuned)")
+    p.add_argument("--ate", action="store_true", help="also PLOT's camera ATE per 20-frame window (slower)")
     p.add_argument("--presets", nargs="+", default=["clean", "default", "range0.04_patch0.3", "range0.08_patch0.3",
                                                     "range0.08_patch0.6", "jitter0.02", "jitter0.04"])
     args = p.parse_args()
@@ -96,22 +131,26 @@ def main() -> None:
         tmp = tempfile.TemporaryDirectory()
         world = Path(tmp.name) / "world"
         cfg = WorldConfig(width=args.resolution[0], height=args.resolution[1], frames=args.frames,
-                          n_objects=args.objects)
+                          n_objects=args.objects, scene=args.scene)
         write_world(world, sequences=args.sequences, seed=args.seed, config=cfg, log=None)
     rows = [measure(world, pr) for pr in args.presets]
+    for r in rows:
+        r["ate"] = pose_ate(world, r["preset"]) if args.ate else None
+    count = f"{args.objects} objects" if args.scene == "classic" else "dense scene"
     print(f"world: {args.sequences} sequences x {args.frames} frames, {args.resolution[0]}x{args.resolution[1]}, "
-          f"{args.objects} objects, seed {args.seed}")
+          f"{count}, seed {args.seed}")
     print()
-    print("| preset | depth RMSE m (GT <= 80 m) | AbsRel | recall 0-30 m | recall 30-50 m | recall 50+ m "
-          "| FP / frame | class flips |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| preset | depth RMSE m (GT <= 80 m) | AbsRel | camera ATE m per 20-frame window (mean / median) "
+          "| recall 0-30 m | recall 30-50 m | recall 50+ m | FP / frame | class flips |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         rec = " | ".join(f"{100 * r['recall'][b[2]][0]:.1f} % (n={r['recall'][b[2]][1]})" for b in BINS)
-        print(f"| {r['preset']} | {r['rmse']:.2f} | {r['absrel']:.3f} | {rec} | {r['fp_per_frame']:.2f} | "
+        ate = f"{r['ate']['mean']:.3f} / {r['ate']['median']:.3f} (n={r['ate']['windows']})" if r["ate"] else "-"
+        print(f"| {r['preset']} | {r['rmse']:.2f} | {r['absrel']:.3f} | {ate} | {rec} | {r['fp_per_frame']:.2f} | "
               f"{100 * r['flip_share']:.1f} % |")
     print()
-    print("anchors (paper): depth RMSE 3.72 m (Tab. 6, Waymo scene); single-frame AP2D 66 / 60 / 48 % "
-          "near / mid / far (label-accuracy table)")
+    print("anchors (paper): depth RMSE 3.72 m (Tab. 6, Waymo scene); camera ATE 0.204 m per 20-frame window "
+          "(target 0.15-0.30); single-frame AP2D 66 / 60 / 48 % near / mid / far (label-accuracy table)")
     if tmp is not None:
         tmp.cleanup()
 

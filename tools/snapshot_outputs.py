@@ -116,7 +116,7 @@ def run_all(work: Path, skip_demo: bool, shared: Path | None, lidar_boxes: Path 
     world = work / "world"
     with open(work / "snapshot.log", "w") as log:
         _run([pt, "synth", "--out", str(world), "--sequences", "2", "--frames", "40", "--keyframe-stride", "4",
-              "--seed", "1", "--resolution", "621", "188"], log)
+              "--seed", "1", "--resolution", "621", "188", "--scene", "classic"], log)
         gt_obj = world / "object" / "training" / "label_2"
         for backend in ("sim", "flow"):
             obj = work / f"obj_{backend}"

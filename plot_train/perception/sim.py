@@ -27,7 +27,7 @@ from plot_train.perception.registry import DEPTHS, SEGMENTERS, TRACKERS, BuildCo
 from plot_train.perception.sim_presets import SimPreset, get_preset
 
 # streams of independent random numbers (one per use)
-_S_DEPTH, _S_SEQ, _S_DET, _S_TRACK, _S_FP, _S_PERTRACK = 1, 2, 3, 4, 5, 6
+_S_DEPTH, _S_SEQ, _S_DET, _S_TRACK, _S_FP, _S_PERTRACK, _S_FRAME_SCALE = 1, 2, 3, 4, 5, 6, 7
 
 PROMPT_SYNONYMS = {
     "car": "Car", "cars": "Car", "vehicle": "Car", "automobile": "Car",
@@ -157,7 +157,13 @@ class SimDepth(_SimBase):
         rng = _rng(self.seed, _S_DEPTH, seq, t)
         if n.base_rel > 0:
             gh, gw = 5, max(5, int(round(5 * W / H / 1.0)))
-            field = cv2.resize(rng.standard_normal((gh, gw)), (W, H), interpolation=cv2.INTER_CUBIC)
+            coarse = rng.standard_normal((gh, gw))
+            if n.field_persistence > 0:
+                # a monocular model errs alike on consecutive views of one street: part of the
+                # field belongs to the sequence, the rest is fresh every frame
+                fixed = _rng(self.seed, _S_SEQ, seq, 11).standard_normal((gh, gw))
+                coarse = np.sqrt(n.field_persistence) * fixed + np.sqrt(1.0 - n.field_persistence) * coarse
+            field = cv2.resize(coarse, (W, H), interpolation=cv2.INTER_CUBIC)
             field = field / (field.std() + 1e-9)
             out = out * (1.0 + n.base_rel * (0.35 + out / 30.0) * field)
         if n.range_noise > 0:
@@ -172,6 +178,8 @@ class SimDepth(_SimBase):
             scale *= 1.0 + n.scale_bias * _rng(self.seed, _S_SEQ, seq).standard_normal()
         if n.temporal_jitter > 0:
             scale *= 1.0 + n.temporal_jitter * rng.standard_normal()
+        if n.frame_scale > 0:  # its own stream: the Tab. 6 jitter rows add to it unchanged
+            scale *= 1.0 + n.frame_scale * _rng(self.seed, _S_FRAME_SCALE, seq, t).standard_normal()
         out = np.where(valid, np.maximum(out * scale, 0.05), 0.0).astype(np.float32)
         out = _resize(out, (frame.height, frame.width))
         K_est = None

@@ -2,7 +2,8 @@
 
 Each preset is three frozen dataclasses (depth, detector, tracker). ``clean`` is the ground
 truth; ``default`` is calibrated to the paper's anchors (tools/calibrate_sim.py, figures in
-docs/bench/synthetic.md); the other presets are the rows of the paper's Tab. 6
+docs/bench/synthetic.md) with monocular-like depth error; ``classic`` is the default before
+issue 15 (smooth per-frame field, per-sequence scale; the demo pins it); the other presets are the rows of the paper's Tab. 6
 (``tab/tab6_depth_tracker``): ``default`` plus the injected noise of that row.
 
 Noise kinds (what each parameter means, units):
@@ -19,6 +20,12 @@ Noise kinds (what each parameter means, units):
                        square patch of ``patch_size`` px (at 1242 width)
         temporal_jitter Tab. 6 "Temporal Jitter": d *= s_t with s_t ~ N(1, temporal_jitter) per frame
         focal_error    std of the relative focal error of the estimated intrinsics (when asked)
+        frame_scale    std of a per-frame global scale error, d *= 1 + frame_scale * N(0, 1) (a
+                       monocular model's scale wanders from frame to frame; drawn apart from
+                       temporal_jitter, so the Tab. 6 jitter rows add to it)
+        field_persistence  share (0..1) of the variance of the smooth base_rel field that is fixed
+                       for the sequence (the model errs alike on consecutive views); the rest is
+                       fresh each frame
     Detector (per visible GT instance and frame):
         p_near, range_slope  detection probability of a fully visible object
                        p(z) = clip(p_near - range_slope * max(z - 10 m, 0), p_min, p_max)
@@ -56,6 +63,8 @@ class DepthNoise:
     patch_size: int = 32
     temporal_jitter: float = 0.0
     focal_error: float = 0.0
+    frame_scale: float = 0.0
+    field_persistence: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -99,11 +108,12 @@ class SimPreset:
 
 CLEAN = SimPreset("clean", DepthNoise(), DetectorNoise(), TrackerNoise())
 
-# Calibrated with tools/calibrate_sim.py (docs/bench/synthetic.md): depth RMSE 3.60 / 3.88 m on pixels
-# with GT depth <= 80 m (tuning / held-out world; paper 3.72); detector recall 66 / 56 / 51 % and
-# 65 / 55 / 49 % at 0-30 / 30-50 / 50+ m (paper 66 / 60 / 48).
-DEFAULT = SimPreset(
-    "default",
+# The default before issue 15, kept by name (the demo and the tests that rely on its numbers pin it).
+# Calibrated with tools/calibrate_sim.py on the classic world (docs/bench/synthetic.md): depth RMSE
+# 3.60 / 3.88 m on pixels with GT depth <= 80 m (tuning / held-out world; paper 3.72); detector recall
+# 66 / 56 / 51 % and 65 / 55 / 49 % at 0-30 / 30-50 / 50+ m (paper 66 / 60 / 48).
+CLASSIC = SimPreset(
+    "classic",
     DepthNoise(base_rel=0.071, scale_bias=0.03, edge_blur=1.5, focal_error=0.03),
     DetectorNoise(p_near=0.70, range_slope=0.0025, p_min=0.05, p_max=0.97, occlusion_power=0.6,
                   track_spread=0.2, min_pixels=40, boundary_px=2.0, bleed_prob=0.05, fp_rate=0.3,
@@ -111,12 +121,22 @@ DEFAULT = SimPreset(
     TrackerNoise(pixel_sigma=0.5, drift_sigma=0.12, lose_prob=0.15, false_visible=0.02, false_occluded=0.03),
 )
 
+# Monocular-like depth (issue 15): a per-frame global scale, a smooth low-frequency field that is
+# mostly the sequence's own, bleeding across object edges, relative error growing with range.
+# Calibrated with tools/calibrate_sim.py on the dense world (docs/bench/synthetic.md, "Calibration
+# of default"): depth RMSE against the paper's 3.72 m and PLOT's camera ATE per 20-frame window
+# against its 0.204 m. Detector and tracker as in classic.
+MONOCULAR_DEPTH = DepthNoise(base_rel=0.06, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.01,
+                             field_persistence=0.7)
+DEFAULT = replace(CLASSIC, name="default", depth=MONOCULAR_DEPTH)
+
 TINY_TRACKER = TrackerNoise(pixel_sigma=1.5, drift_sigma=0.35, lose_prob=0.35, false_visible=0.05,
                             false_occluded=0.08)
 
 PRESETS: dict[str, SimPreset] = {
     "clean": CLEAN,
     "default": DEFAULT,
+    "classic": CLASSIC,
     # Tab. 6 rows: the default models plus the injected noise of the row
     "tiny_tracker": replace(DEFAULT, name="tiny_tracker", tracker=TINY_TRACKER),
     "range0.04_patch0.3": replace(DEFAULT, name="range0.04_patch0.3",

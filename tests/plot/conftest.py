@@ -35,7 +35,7 @@ def world(tmp_path_factory):
     from plot_train.cli import main
 
     assert main(["synth", "--out", str(out), "--sequences", "1", "--frames", "12", "--seed", "5",
-                 "--resolution", "416", "128", "--objects", "6", "--threads", "1"]) == 0
+                 "--resolution", "416", "128", "--objects", "6", "--threads", "1", "--scene", "classic"]) == 0
     return out
 
 

@@ -97,7 +97,7 @@ def car_world(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("heading") / "world"
     assert cli(["synth", "--out", str(out), "--sequences", "4", "--frames", "20", "--seed", "202",
-                "--resolution", "621", "188", "--objects", "14"]) == 0
+                "--resolution", "621", "188", "--objects", "14", "--scene", "classic"]) == 0
     return out
 
 

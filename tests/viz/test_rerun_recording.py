@@ -37,7 +37,7 @@ def _main(*argv):
 def world(tmp_path_factory):
     out = tmp_path_factory.mktemp("world")
     assert _main("synth", "--out", out, "--sequences", "1", "--frames", "12", "--seed", "5", "--resolution", "416",
-                 "128", "--objects", "6", "--threads", "1") == 0
+                 "128", "--objects", "6", "--threads", "1", "--scene", "classic") == 0
     return out
 
 

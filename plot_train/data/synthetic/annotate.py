@@ -9,10 +9,13 @@ Label policy (also in docs/bench/synthetic.md):
       box clipped at the near plane z = 0.1 m first.
     * occlusion: visible fraction f = visible pixels / pixels the object would cover inside the
       image with nothing in front (object ray-cast alone); 0 if f >= 0.8, 1 if f >= 0.4, else 2
-      (``WorldConfig.occlusion_thresholds``). Level 3 (unknown) is never used.
+      (``WorldConfig.occlusion_thresholds``; the dense scene's 0.9 / 0.65 are where KITTI's own
+      annotators switch level, measured on replayed KITTI tracking: config.OCCLUSION_RULES).
+      Level 3 (unknown) is never used.
     * not written: no visible pixel, or bottom centre less than 0.5 m in front of the camera.
-    * DontCare (type DontCare, track id -1, bbox only): depth z > 70 m or visible 2D box height
-      < 15 px at 375 rows (scaled with the image height).
+    * DontCare (type DontCare, track id -1, bbox only): depth z > 70 m, visible 2D box height
+      < 15 px at 375 rows (scaled with the image height), or f < ``dontcare_min_visible``
+      (dense scene 0.1: no annotator draws a box for a car hidden that much; classic 0).
 """
 
 from __future__ import annotations
@@ -115,7 +118,8 @@ def annotate_frame(world: World, renderer: Renderer, t: int, render: RenderResul
         f = vis[i] / amodal[i]
         occ[i] = 0 if f >= t0 else 1 if f >= t1 else 2
         height = bbox[i, 3] - bbox[i, 1]
-        written[i] = WRITTEN_DONTCARE if (z > cfg.dontcare_max_depth or height < min_h) else WRITTEN_LABEL
+        hidden = f < cfg.dontcare_min_visible
+        written[i] = WRITTEN_DONTCARE if (z > cfg.dontcare_max_depth or height < min_h or hidden) else WRITTEN_LABEL
     return FrameTruth(box7, bbox, vis, amodal, trunc, occ, written)
 
 

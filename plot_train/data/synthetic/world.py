@@ -233,10 +233,19 @@ def generate_world(seed: int, config: WorldConfig | None = None) -> World:
     cfg = config or WorldConfig()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5EED]))
     speeds = _ego_speed_profile(rng, cfg)
+    if cfg.scene == "dense":
+        from plot_train.data.synthetic.dense import EGO_SPEED_FACTOR
+
+        speeds = speeds * EGO_SPEED_FACTOR
     dt = 1.0 / cfg.fps
     travel = float(np.sum(speeds) * dt)
     s0 = 40.0
     road = _make_road(rng, s0 + travel + 160.0, cfg)
+    dense = cfg.scene == "dense"
+    if dense:
+        from plot_train.data.synthetic.dense import dense_road
+
+        road = dense_road(rng, road)
     T = cfg.frames
     s_ego = s0 + np.concatenate([[0.0], np.cumsum(speeds[:-1] * dt)])
     lane_centres_same = LANE_WIDTH * (np.arange(road.half_lanes) + 0.5)
@@ -260,10 +269,18 @@ def generate_world(seed: int, config: WorldConfig | None = None) -> World:
     cam_to_world[:, 1, 3] = -cfg.camera_height
     cam_to_world[:, 2, 3] = ez
 
-    agents = _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw_obj)
+    keep_out = None
+    if dense:
+        from plot_train.data.synthetic.dense import junction_keep_out, place_dense_agents
+
+        s_j = float(s_ego[-1] + rng.uniform(8.0, 35.0)) if rng.random() < 0.7 else None
+        agents = place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw_obj, s_j)
+        keep_out = junction_keep_out(road, s_j) if s_j is not None else None
+    else:
+        agents = _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw_obj)
     return World(
         seed=int(seed), config=cfg, road=road, cam_to_world=cam_to_world, agents=agents,
-        scenery_seed=int(rng.integers(2**31)), ego_speed=speeds,
+        scenery_seed=int(rng.integers(2**31)), ego_speed=speeds, keep_out=keep_out,
     )
 
 
