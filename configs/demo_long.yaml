@@ -3,8 +3,8 @@
 #   plot-train standalone --config configs/demo_long.yaml --data runs/demo/world/object/training --out runs/demo_long
 # (on the world `make demo` wrote; docs/BENCHMARKS.md has the figures). Otherwise the same as demo.yaml.
 world:
-  full:  {sequences: 6, frames: 60, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
-  quick: {sequences: 2, frames: 40, width: 416, height: 128, n_objects: 10, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
+  full:  {sequences: 6, frames: 60, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, seed: 2026, scene: classic}
+  quick: {sequences: 2, frames: 40, width: 416, height: 128, n_objects: 10, keyframe_stride: 2, keyframe_margin: 0, seed: 2026, scene: classic}
   quick_epochs: 20
 seed: 0
 model:
@@ -41,5 +41,5 @@ pseudo:
     segmenter: sim
     depth: sim
     tracker: flow
-    segmenter_options: {preset: default}
-    depth_options: {preset: default}
+    segmenter_options: {preset: classic}    # pinned to the world and noise before issue 15 (the
+    depth_options: {preset: classic}        # dense scene and monocular-like `default` are not yet the demo's)

@@ -3,7 +3,8 @@
     OMP_NUM_THREADS=1 .venv/bin/python tools/scene_realism.py WORLD [WORLD ...]
         [--kitti ../shared/data/kitti_object_labels/label_2.tar.gz]
 
-WORLD: folders written by ``plot-train synth`` (their keyframes, ``object/training/label_2``).
+WORLD: folders written by ``plot-train synth``: the figures of their keyframes
+(``object/training/label_2``) and of all their frames (``sequences/*/label_02.txt``).
 Figures and targets: :mod:`plot_train.data.synthetic.realism`.
 """
 
@@ -27,6 +28,7 @@ def main() -> None:
         realism,
         within_targets,
         world_label_frames,
+        world_sequence_frames,
     )
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -39,10 +41,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     print(_row("KITTI object training", kitti))
     for w in args.worlds:
-        frames, rows = world_label_frames(w)
-        r = realism(frames, rows)
-        print(_row(str(w), r))
-        print(f"<!-- {w}: within targets {within_targets(r, kitti)} -->")
+        for what, read in (("keyframes", world_label_frames), ("all frames", world_sequence_frames)):
+            frames, rows = read(w)
+            r = realism(frames, rows)
+            print(_row(f"{w} ({what})", r))
+            print(f"<!-- {w} ({what}): within targets {within_targets(r, kitti)} -->")
 
 
 if __name__ == "__main__":

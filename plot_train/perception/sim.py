@@ -157,15 +157,11 @@ class SimDepth(_SimBase):
         rng = _rng(self.seed, _S_DEPTH, seq, t)
         if n.base_rel > 0:
             gh, gw = 5, max(5, int(round(5 * W / H / 1.0)))
-            coarse = rng.standard_normal((gh, gw))
-            if n.field_persistence > 0:
-                # a monocular model errs alike on consecutive views of one street: part of the
-                # field belongs to the sequence, the rest is fresh every frame
-                fixed = _rng(self.seed, _S_SEQ, seq, 11).standard_normal((gh, gw))
-                coarse = np.sqrt(n.field_persistence) * fixed + np.sqrt(1.0 - n.field_persistence) * coarse
-            field = cv2.resize(coarse, (W, H), interpolation=cv2.INTER_CUBIC)
+            field = cv2.resize(rng.standard_normal((gh, gw)), (W, H), interpolation=cv2.INTER_CUBIC)
             field = field / (field.std() + 1e-9)
             out = out * (1.0 + n.base_rel * (0.35 + out / 30.0) * field)
+        if n.world_rel > 0:
+            out = out * (1.0 + n.world_rel * (0.35 + out / 30.0) * self._world_field(seq, gt, t, d))
         if n.range_noise > 0:
             out = out * (1.0 + n.range_noise * rng.standard_normal((H, W)))
         if n.patch_noise > 0:
@@ -190,6 +186,24 @@ class SimDepth(_SimBase):
                 K_est[0, 0] *= f
                 K_est[1, 1] *= f
         return DepthPrediction(depth=out, K=K_est)
+
+
+    def _world_field(self, seq: str, gt, t: int, d: np.ndarray) -> np.ndarray:
+        """(H, W) unit-std smooth field anchored to the scene: a sum of 8 plane waves (wavelengths
+        8-40 m, seeded per sequence) over the camera-0 coordinates of each pixel's true 3D point,
+        so one surface keeps its error from frame to frame as a monocular model's does."""
+        r = _rng(self.seed, _S_SEQ, seq, 13)
+        k = r.standard_normal((8, 3))
+        k[:, 1] *= 0.3  # flatter along the vertical: errors follow surfaces, not heights
+        k *= (2 * np.pi / r.uniform(8.0, 40.0, 8) / np.linalg.norm(k, axis=1))[:, None]
+        phase = r.uniform(0, 2 * np.pi, 8)
+        H, W = d.shape
+        K = gt.K
+        u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        pc = np.stack([(u - K[0, 2]) / K[0, 0] * d, (v - K[1, 2]) / K[1, 1] * d, d], -1)
+        P = gt.poses[t]
+        pw = pc @ P[:3, :3].T + P[:3, 3]
+        return np.sqrt(2.0 / 8.0) * np.cos(pw @ k.T + phase).sum(-1)
 
 
 @SEGMENTERS.register

@@ -23,9 +23,10 @@ Noise kinds (what each parameter means, units):
         frame_scale    std of a per-frame global scale error, d *= 1 + frame_scale * N(0, 1) (a
                        monocular model's scale wanders from frame to frame; drawn apart from
                        temporal_jitter, so the Tab. 6 jitter rows add to it)
-        field_persistence  share (0..1) of the variance of the smooth base_rel field that is fixed
-                       for the sequence (the model errs alike on consecutive views); the rest is
-                       fresh each frame
+        world_rel      std of a smooth relative error field anchored to the scene (plane waves of
+                       8-40 m wavelength over each pixel's true 3D point, seeded per sequence),
+                       amplitude growing with range as base_rel's: one surface keeps its error
+                       from frame to frame, as a monocular model's does
     Detector (per visible GT instance and frame):
         p_near, range_slope  detection probability of a fully visible object
                        p(z) = clip(p_near - range_slope * max(z - 10 m, 0), p_min, p_max)
@@ -64,7 +65,7 @@ class DepthNoise:
     temporal_jitter: float = 0.0
     focal_error: float = 0.0
     frame_scale: float = 0.0
-    field_persistence: float = 0.0
+    world_rel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -121,13 +122,14 @@ CLASSIC = SimPreset(
     TrackerNoise(pixel_sigma=0.5, drift_sigma=0.12, lose_prob=0.15, false_visible=0.02, false_occluded=0.03),
 )
 
-# Monocular-like depth (issue 15): a per-frame global scale, a smooth low-frequency field that is
-# mostly the sequence's own, bleeding across object edges, relative error growing with range.
+# Monocular-like depth (issue 15): a per-frame global scale, a smooth low-frequency field anchored
+# to the scene (plus a weak one fresh per frame), bleeding across object edges, relative error
+# growing with range.
 # Calibrated with tools/calibrate_sim.py on the dense world (docs/bench/synthetic.md, "Calibration
 # of default"): depth RMSE against the paper's 3.72 m and PLOT's camera ATE per 20-frame window
 # against its 0.204 m. Detector and tracker as in classic.
-MONOCULAR_DEPTH = DepthNoise(base_rel=0.06, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.01,
-                             field_persistence=0.7)
+MONOCULAR_DEPTH = DepthNoise(base_rel=0.02, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.008,
+                             world_rel=0.06)
 DEFAULT = replace(CLASSIC, name="default", depth=MONOCULAR_DEPTH)
 
 TINY_TRACKER = TrackerNoise(pixel_sigma=1.5, drift_sigma=0.35, lose_prob=0.35, false_visible=0.05,

@@ -1,7 +1,7 @@
 """The ``dense`` scene: KITTI-like traffic around the ego path (``WorldConfig.scene = "dense"``).
 
 What it places (world frame and road coordinates as in :mod:`plot_train.data.synthetic.world`):
-    * rows of parked cars along both kerbs: short rows of 2-5 cars, bumper gaps of 0.8-3.5 m,
+    * rows of parked cars along both kerbs: short rows of 2-5 cars, bumper gaps of 0.6-2.5 m,
       longer gaps between rows, mostly facing the direction of their side's traffic, some the
       other way; angled bays on some streets; now and then a car double-parked in the outer lane;
     * a junction ahead on most streets: a queue of stopped cars before it in the ego direction
@@ -93,7 +93,7 @@ def _parked_rows(rng, road, side, T, s_lo, s_hi, s_j, density):
                 o = side * (edge - 1.15 + rng.uniform(-0.5, 0.3))
                 back = usual_back != (rng.random() < 0.15)
                 jitter = np.deg2rad(rng.normal(0.0, 4.0))
-                step = dims[2] / 2 + rng.uniform(0.8, 3.5)
+                step = dims[2] / 2 + rng.uniform(0.6, 2.5)
             else:
                 s += 1.5
                 o = side * (edge - 2.3)

@@ -66,6 +66,25 @@ def world_label_frames(world: str | Path) -> tuple[list[list[KittiObject]], int]
     return [read_label_file(p) for p in files], rows
 
 
+def world_sequence_frames(world: str | Path) -> tuple[list[list[KittiObject]], int]:
+    """Every frame of every sequence of a synthetic world (``sequences/*/label_02.txt``) and its
+    image rows: any frame could be a keyframe, and all of them give steadier figures than the
+    keyframes alone."""
+    import json
+
+    from plot_train.data.kitti.tracking import read_tracking_labels
+    from plot_train.data.synthetic.loader import list_sequences
+
+    world = Path(world)
+    rows = int(json.loads((world / "world.json").read_text())["config"]["height"])
+    out = []
+    for name in list_sequences(world):
+        labels = read_tracking_labels(world / "sequences" / name / "label_02.txt")
+        n = len((world / "sequences" / name / "poses.txt").read_text().splitlines())
+        out += [[o for _, o in labels.get(t, [])] for t in range(n)]
+    return out, rows
+
+
 def within_targets(ours: dict, kitti: dict) -> dict[str, bool]:
     """Which of issue 15's targets ``ours`` meets against ``kitti`` (TOLERANCE)."""
     pts = TOLERANCE["car_occlusion_points"]
