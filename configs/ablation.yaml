@@ -10,7 +10,9 @@ world:
 window: 21                      # frames per window: the keyframe and its "+20" neighbours (Tab. 4)
 frames_windows: [1, 3, 9, 21]   # Tab. 4 rows: 1 / +2 / +8 / +20 adjacent frames
 perception_seed: 0
-preset: default                 # sim perception preset of every table but noise (rows set their own)
+preset: classic                 # sim perception preset of every table but noise (rows set their own);
+                                # classic: the tables in RESULTS.md were taken with it (issue 15's dense
+                                # world and monocular-like default are not yet the bench's)
 classes: [Car, Pedestrian]      # evaluated (tables show Car, as the paper)
 focal_errors: [0.0, 0.05, 0.10] # Tab. A5: relative error of fx, fy handed to PLOT
 timing:                         # Tab. 4 time column: one sequence per object count

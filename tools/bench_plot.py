@@ -1,7 +1,7 @@
 """Benchmark of the PLOT labeler on the synthetic world; prints markdown tables (medians).
 
     OMP_NUM_THREADS=1 .venv/bin/python tools/bench_plot.py [--work DIR] [--seed 1000] [--sequences 3]
-        [--frames 40] [--resolution 621 188] [--presets default clean]
+        [--frames 40] [--resolution 621 188] [--presets classic clean]  (classic world)
 
 1. raw-label KITTI AP (R40, Car / Pedestrian, BEV and 3D at IoU 0.3 and 0.5, easy/moderate/hard) of
    PLOT and of the single-frame baseline on held-out world seeds (``--seed``), per sim preset;
@@ -33,7 +33,7 @@ def synth(out: Path, seed: int, sequences: int, frames: int, res, objects: int) 
     from plot_train.cli import main
 
     main(["synth", "--out", str(out), "--sequences", str(sequences), "--frames", str(frames), "--seed", str(seed),
-          "--resolution", str(res[0]), str(res[1]), "--objects", str(objects)])
+          "--resolution", str(res[0]), str(res[1]), "--objects", str(objects), "--scene", "classic"])
     return out
 
 
@@ -131,7 +131,9 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--objects", type=int, default=14)
     ap.add_argument("--resolution", type=int, nargs=2, default=(621, 188))
-    ap.add_argument("--presets", nargs="+", default=["default", "clean"])
+    # the classic world and preset are the ones docs/bench/plot.md's figures were taken on (issue 15
+    # left them; the dense world and the monocular-like default have their own rows in synthetic.md)
+    ap.add_argument("--presets", nargs="+", default=["classic", "clean"])
     ap.add_argument("--skip-ap", action="store_true")
     ap.add_argument("--skip-timing", action="store_true")
     ap.add_argument("--memory-child", default=None, help=argparse.SUPPRESS)

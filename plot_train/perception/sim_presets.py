@@ -126,10 +126,11 @@ CLASSIC = SimPreset(
 # to the scene (plus a weak one fresh per frame), bleeding across object edges, relative error
 # growing with range.
 # Calibrated with tools/calibrate_sim.py on the dense world (docs/bench/synthetic.md, "Calibration
-# of default"): depth RMSE against the paper's 3.72 m and PLOT's camera ATE per 20-frame window
-# against its 0.204 m. Detector and tracker as in classic.
+# of default"): tuning world (seed 700) depth RMSE 3.60 m and camera ATE 0.185 m per 20-frame window
+# at world_rel 0.060, then world_rel 0.063 for the paper's 3.72 m (its ATE: 0.204 m). Detector and
+# tracker as in classic.
 MONOCULAR_DEPTH = DepthNoise(base_rel=0.02, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.008,
-                             world_rel=0.06)
+                             world_rel=0.063)
 DEFAULT = replace(CLASSIC, name="default", depth=MONOCULAR_DEPTH)
 
 TINY_TRACKER = TrackerNoise(pixel_sigma=1.5, drift_sigma=0.35, lose_prob=0.35, false_visible=0.05,

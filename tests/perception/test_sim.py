@@ -224,3 +224,54 @@ def test_default_detector_misses_more_with_range(world):
                 hits[key].append(tid + 1 in found)
     assert 0.4 < np.mean(hits["near"]) < 0.9
     assert np.mean(hits["far"]) < np.mean(hits["near"])
+
+
+def test_frame_scale_is_one_global_factor_per_frame(seq, world):
+    frames, gt = seq
+    preset = replace(CLEAN, name="frame_scale_only", depth=DepthNoise(frame_scale=0.02))
+    dep = SimDepth(world, preset)
+    scales = []
+    for t in range(len(frames)):
+        d = gt.depth(t).astype(np.float64)
+        v = d > 1.0
+        r = dep.estimate(frames[t]).depth[v] / d[v]
+        assert np.std(r) < 1e-3  # one factor for the whole frame (float16 truth, float32 output)
+        scales.append(np.median(r))
+    assert 0.008 < np.std(scales) < 0.04  # 20 frames: a loose check of sigma = 0.02
+
+
+def test_world_field_keeps_a_surface_error_from_frame_to_frame(seq, world):
+    """The scene-anchored field (default's world_rel) is a function of the 3D point: a static
+    scenery point seen in frames 0 and 2 gets the same field value; the image-space field of
+    base_rel (fresh each frame) does not keep it."""
+    frames, gt = seq
+    dep = SimDepth(world, "default")
+    K = gt.K
+    d0 = gt.depth(0).astype(np.float64)
+    vv, uu = np.nonzero((gt.instance(0) == 0) & (d0 > 2.0) & (d0 < 30.0))
+    sel = np.random.default_rng(0).choice(len(vv), min(2000, len(vv)), replace=False)
+    vv, uu = vv[sel], uu[sel]
+    z = d0[vv, uu]
+    p0 = np.stack([(uu - K[0, 2]) / K[0, 0] * z, (vv - K[1, 2]) / K[1, 1] * z, z, np.ones_like(z)], 1)
+    p2 = p0 @ (np.linalg.inv(gt.poses[2]) @ gt.poses[0]).T
+    u2 = np.round(K[0, 0] * p2[:, 0] / p2[:, 2] + K[0, 2]).astype(int)
+    v2 = np.round(K[1, 1] * p2[:, 1] / p2[:, 2] + K[1, 2]).astype(int)
+    H, W = d0.shape
+    ok = (p2[:, 2] > 1) & (u2 >= 0) & (u2 < W) & (v2 >= 0) & (v2 < H)
+    d2 = gt.depth(2).astype(np.float64)
+    ok[ok] &= np.abs(d2[v2[ok], u2[ok]] - p2[ok, 2]) < 0.03 * p2[ok, 2]
+    assert ok.sum() > 200
+    f0 = dep._world_field("0000", gt, 0, d0)[vv[ok], uu[ok]]
+    f2 = dep._world_field("0000", gt, 2, d2)[v2[ok], u2[ok]]
+    assert np.corrcoef(f0, f2)[0, 1] > 0.9
+    assert 0.5 < f0.std() < 2.0
+
+
+def test_classic_preset_keeps_the_default_before_issue_15():
+    from plot_train.perception.sim_presets import CLASSIC, DEFAULT
+
+    assert CLASSIC.depth == DepthNoise(base_rel=0.071, scale_bias=0.03, edge_blur=1.5, focal_error=0.03)
+    assert CLASSIC.detector == DEFAULT.detector and CLASSIC.tracker == DEFAULT.tracker
+    assert DEFAULT.depth.frame_scale > 0 and DEFAULT.depth.world_rel > 0
+    # the Tab. 6 rows inject their noise on top of the (new) default
+    assert PRESETS["jitter0.02"].depth == replace(DEFAULT.depth, temporal_jitter=0.02)
