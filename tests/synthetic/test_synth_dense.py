@@ -36,6 +36,35 @@ def test_dense_world_has_kitti_like_traffic_and_no_overlaps(seed):
             assert not _overlap(fps[i], fps[j])
 
 
+def test_street_furniture_is_unlabeled_background_that_hides_cars_behind_it():
+    """Props (trees, posts, bushes in the parking strips) keep clear of every object, render as
+    background (instance 0) and take pixels from the cars behind them, so occlusion levels count them."""
+    from dataclasses import replace
+
+    from plot_train.data.synthetic.annotate import annotate_frame
+    from plot_train.data.synthetic.render import Renderer
+    from plot_train.data.synthetic.world import _footprint_corners, _overlap
+
+    w = generate_world(0, WorldConfig(width=416, height=128, frames=30, scene="dense", threads=1))
+    assert w.props is not None and len(w.props) >= 10 and set(np.unique(w.props[:, 2])) <= {0.0, 1.0, 2.0}
+    for x, z, _, r, _ in w.props:
+        fp = _footprint_corners(np.full(w.frames, x), np.full(w.frames, z), np.zeros(w.frames), 2 * r, 2 * r, 0.0)
+        for a in w.agents:
+            assert not _overlap(fp, _footprint_corners(a.x, a.z, a.ry, a.dims[2], a.dims[1], 0.0))
+    bare = replace(w, props=None)
+    with_props, without = Renderer(w, threads=1), Renderer(bare, threads=1)
+    lost = 0.0
+    for t in (0, 15, 29):
+        a, b = with_props.render(t), without.render(t)
+        assert a.instance.max() <= len(w.agents)  # nothing new in the instance map: props are id 0
+        assert np.all((a.instance == b.instance) | (a.instance == 0))  # they only hide, never add
+        ta, tb = annotate_frame(w, with_props, t, a), annotate_frame(bare, without, t, b)
+        cars = np.array([ag.cls == "Car" for ag in w.agents])
+        assert np.all(ta.visible_px <= tb.visible_px) and np.allclose(ta.amodal_px[cars], tb.amodal_px[cars])
+        lost += float((tb.visible_px - ta.visible_px)[cars].sum())
+    assert lost > 0
+
+
 def test_dense_parked_rows_line_both_kerbs_in_both_directions():
     sides, facing = set(), set()
     for seed in range(6):

@@ -9,7 +9,11 @@ What it places (world frame and road coordinates as in :mod:`plot_train.data.syn
       crosswalk; no parking and no facades at its mouth;
     * oncoming platoons, a leader in the ego lane, traffic in the neighbouring lane;
     * pedestrians (alone or in groups of 2-3, walking or standing) on the sidewalks and cyclists
-      along the lane edge, placed where the ego camera sees them at KITTI's distances.
+      along the lane edge, placed where the ego camera sees them at KITTI's distances;
+    * street furniture in the parking strips (:data:`PROP_KINDS`): trees in pits and lamp / sign
+      posts in the gaps between parked cars and between rows, the partial occluders of real kerbs.
+      They are scenery, not objects: ``World.props`` (rendered as background, never labeled), so a
+      car behind one loses visible fraction and its occlusion level counts it.
 
 Distances: objects that are not parked are placed relative to where the ego camera is at a
 random frame ("seen at distance d ahead at frame t"): pedestrians at a lognormal d with median
@@ -37,8 +41,14 @@ from plot_train.data.synthetic.world import (
 from plot_train.geometry.rotations import wrap_angle
 
 PED_MEDIAN_M = 7.0  # median distance ahead at which pedestrians are placed (see module docstring)
-JUNCTION_CLEAR = 9.0
-EGO_SPEED_FACTOR = 0.45  # city traffic: the ego drives at 0.45x the classic profile (0-6.75 m/s)  # m of road on each side of a junction's centre without parking or queue
+JUNCTION_CLEAR = 9.0  # m of road on each side of a junction's centre without parking or queue
+EGO_SPEED_FACTOR = 0.45  # city traffic: the ego drives at 0.45x the classic profile (0-6.75 m/s)
+# street furniture in the parking strip: kind -> (probability, radius range m, height range m); a
+# tree's height is its trunk's (crown above), a bush is a planter / hedge piece, a pole a lamp or sign post
+PROP_KINDS = {"tree": (0.4, (0.15, 0.35), (2.6, 3.6)), "pole": (0.25, (0.06, 0.15), (3.5, 7.0)),
+              "bush": (0.35, (0.35, 0.7), (0.8, 1.3))}
+PROP_IN_GAP = 0.9  # chance of a prop in a bumper gap wide enough for it (>= 1.0 m)
+PROP_SPACING = (4.0, 10.0)  # m between props along a parking strip's empty stretches (between rows)
 
 
 def dense_road(rng: np.random.Generator, road: Road) -> Road:
@@ -74,26 +84,54 @@ def _path(road: Road, ss, oo, backwards: bool, T: int, yaw_jitter: float = 0.0):
     return x, z, wrap_angle(ry + yaw_jitter)
 
 
+def _prop(rng, road, s, o, T, kind=None):
+    """A street-furniture candidate ("Prop", kind, (height, 2 r, 2 r), x, z, ry) at road (s, o)."""
+    if kind is None:
+        kinds = list(PROP_KINDS)
+        kind = str(rng.choice(kinds, p=[PROP_KINDS[k][0] for k in kinds]))
+    _, (r0, r1), (h0, h1) = PROP_KINDS[kind]
+    r, h = float(rng.uniform(r0, r1)), float(rng.uniform(h0, h1))
+    return ("Prop", kind, np.array([h, 2 * r, 2 * r]), *_path(road, s, o, False, T))
+
+
+def _strip_props(rng, road, side, T, s0, s1, s_j):
+    """Props every PROP_SPACING m along the parking strip of ``side`` between arc lengths s0 and s1."""
+    edge = abs(road.edge(side))
+    out = []
+    s = s0 + float(rng.uniform(*PROP_SPACING)) / 2
+    while s < s1 - 1.0:
+        if abs(s - s_j) > JUNCTION_CLEAR:
+            out.append(_prop(rng, road, s, side * (edge - rng.uniform(0.5, 1.3)), T))
+        s += float(rng.uniform(*PROP_SPACING))
+    return out
+
+
 def _parked_rows(rng, road, side, T, s_lo, s_hi, s_j, density):
-    """Candidates (cls, kind, dims, x, z, ry) of the parked cars along ``side``'s kerb."""
+    """Candidates (cls, kind, dims, x, z, ry) of the parked cars along ``side``'s kerb and of the
+    street furniture in the gaps of their rows and between rows (cls "Prop")."""
     style = road.park_style[0 if side < 0 else 1]
     if style == "none":
         return []
     edge = abs(road.edge(side))
     out = []
     s = s_lo + float(rng.uniform(0.0, 15.0))
+    out += _strip_props(rng, road, side, T, s_lo, s, s_j)
     # on the left kerb most cars face the oncoming direction (they parked from that lane)
     usual_back = side < 0
     while s < s_hi:
         n_row = int(rng.integers(2, 6))
         for _ in range(n_row):
             dims = _sample_dims(rng, "Car")
+            prop_at = None
             if style == "aligned":
                 s += dims[2] / 2
                 o = side * (edge - 1.15 + rng.uniform(-0.5, 0.3))
                 back = usual_back != (rng.random() < 0.15)
                 jitter = np.deg2rad(rng.normal(0.0, 4.0))
-                step = dims[2] / 2 + rng.uniform(0.6, 2.5)
+                gap = rng.uniform(0.6, 2.5)
+                step = dims[2] / 2 + gap
+                if gap >= 1.0 and rng.random() < PROP_IN_GAP:
+                    prop_at = s + dims[2] / 2 + gap / 2
             else:
                 s += 1.5
                 o = side * (edge - 2.3)
@@ -102,8 +140,12 @@ def _parked_rows(rng, road, side, T, s_lo, s_hi, s_j, density):
                 step = rng.uniform(1.2, 2.0)
             if abs(s - s_j) > JUNCTION_CLEAR and s < s_hi and rng.random() < density:
                 out.append(("Car", "parked", dims, *_path(road, s, o, back, T, jitter)))
+            if prop_at is not None and abs(prop_at - s_j) > JUNCTION_CLEAR:
+                out.append(_prop(rng, road, prop_at, side * (edge - rng.uniform(0.6, 1.4)), T))
             s += step
-        s += float(rng.uniform(12.0, 55.0)) / max(density, 0.2)
+        s_next = s + float(rng.uniform(12.0, 55.0)) / max(density, 0.2)
+        out += _strip_props(rng, road, side, T, s + 1.0, min(s_next, s_hi) - 1.0, s_j)
+        s = s_next
     return out
 
 
@@ -133,7 +175,7 @@ def _queue(rng, road, T, s_front, direction, s_stop, n_max):
             s -= direction * dims[2] / 2
             if (s - s_stop) * direction < dims[2] / 2:
                 break
-            out.append(("Car", "queued", dims, *_path(road, s, o + rng.uniform(-0.3, 0.3), direction < 0, T,
+            out.append(("Car", "queued", dims, *_path(road, s, o + rng.uniform(-0.6, 0.6), direction < 0, T,
                                                       np.deg2rad(rng.normal(0, 1.5)))))
             s -= direction * (dims[2] / 2 + rng.uniform(1.5, 3.5))
     return out
@@ -223,7 +265,7 @@ def _traffic(rng, road, t, s_ego, o_ego):
             dims = _sample_dims(rng, "Car")
             ss = s_c + s - v * (t - t[k])
             out.append(("Car", "moving", dims, *_path(road, ss, -LANE_WIDTH * (lane + 0.5), True, T)))
-            s += dims[2] + rng.uniform(8.0, 25.0)
+            s += dims[2] + rng.uniform(3.0, 15.0)
     if rng.random() < 0.5:  # a leader in the ego lane at a slowly varying gap
         dims = _sample_dims(rng, "Car")
         gap = rng.uniform(8.0, 30.0) + 2.5 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
@@ -244,11 +286,11 @@ def _candidates(rng, cfg, road, t, s_ego, o_ego, s_j):
     s_lo, s_hi = float(s_ego[0]) - 10.0, float(s_ego[-1]) + 75.0
     cands = []
     for side in (1, -1):
-        cands += _parked_rows(rng, road, side, T, s_lo, s_hi - 35.0, s_j if s_j is not None else -1e9, dens)
+        cands += _parked_rows(rng, road, side, T, s_lo, s_hi - 40.0, s_j if s_j is not None else -1e9, dens)
     if s_j is not None:
         cands += _queue(rng, road, T, s_j - JUNCTION_CLEAR, +1, float(s_ego[-1]) + 7.0, int(round(4 * dens)))
         if rng.random() < 0.5:
-            cands += _queue(rng, road, T, s_j + JUNCTION_CLEAR, -1, s_j + 60.0, int(round(3 * dens)))
+            cands += _queue(rng, road, T, s_j + JUNCTION_CLEAR, -1, s_j + 40.0, int(round(3 * dens)))
         cands += _crossing(rng, road, t, s_j)
     if rng.random() < 0.6:
         cands += _double_parked(rng, road, T, s_lo + 20.0, s_hi - 20.0)
@@ -260,21 +302,30 @@ def _candidates(rng, cfg, road, t, s_ego, o_ego, s_j):
     return cands
 
 
-def place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw, s_j) -> list[Agent]:
-    """The agents of a dense scene (module docstring), none overlapping another or the ego car.
+def place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw, s_j) -> tuple[list[Agent], np.ndarray]:
+    """The agents of a dense scene (module docstring), none overlapping another or the ego car,
+    and its street furniture.
 
     ``s_ego`` / ``o_ego`` (T,) are the ego camera's road coordinates, ``ex, ez, ego_yaw`` its world
-    pose; ``s_j`` the junction's arc length (None: no junction).
+    pose; ``s_j`` the junction's arc length (None: no junction). Returns (agents, props): props
+    (M, 5) rows (x, z, kind index in PROP_KINDS, radius m, height m), world frame, ground y = 0.
     """
     T = cfg.frames
     t = np.arange(T) / cfg.fps
     occupied = [_footprint_corners(ex - 0.8 * np.cos(ego_yaw), ez + 0.8 * np.sin(ego_yaw), ego_yaw, 4.6, 1.9, 0.5)]
     agents: list[Agent] = []
+    props = []
+    kinds = list(PROP_KINDS)
     for cls, kind, dims, x, z, ry in _candidates(rng, cfg, road, t, s_ego, o_ego, s_j):
         x, z = np.asarray(x, float), np.asarray(z, float)
         ry = np.broadcast_to(np.asarray(ry, float), (T,)).copy()
-        margin = 0.25 if cls == "Car" else 0.15
+        margin = {"Car": 0.25, "Prop": 0.05}.get(cls, 0.15)
         fp = _footprint_corners(x, z, ry, dims[2], dims[1], margin)
+        if cls == "Prop":
+            if not _collides(fp, occupied):
+                occupied.append(fp)
+                props.append((x[0], z[0], kinds.index(kind), dims[1] / 2, dims[0]))
+            continue
         colour = _car_colour(rng) if cls == "Car" else rng.uniform(0.15, 0.85, 3)
         style = int(rng.integers(3))
         if _collides(fp, occupied):
@@ -282,5 +333,4 @@ def place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw, s_j) -> li
         occupied.append(fp)
         agents.append(Agent(track_id=len(agents), cls=cls, kind=kind, dims=np.asarray(dims, float), x=x, z=z,
                             ry=ry, colour=colour, style=style))
-    return agents
-
+    return agents, np.array(props, float).reshape(-1, 5)

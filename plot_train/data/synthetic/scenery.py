@@ -1,5 +1,6 @@
 """The static scenery of a world as one mesh: road, lane markings, kerbs, sidewalks, verges,
-facades, poles and trees. World frame (see world.py); texture coordinates in world metres.
+facades, poles and trees, and the world's street furniture (``World.props``). World frame (see
+world.py); texture coordinates in world metres. Scenery is background: instance id 0, no label.
 """
 
 from __future__ import annotations
@@ -69,7 +70,34 @@ def build_scenery(world: World) -> S.Mesh:
         parts.append(_strip(road, s, sw, sw + side * 60.0, -KERB_HEIGHT, -KERB_HEIGHT, S.TEX_GRASS, grass_col))
         parts += _facades(rng, road, side, sw + side * road.setback, world.keep_out)
         parts += _poles_and_trees(rng, road, side, e, world.keep_out)
+    if world.props is not None:
+        parts += _props(rng, world.props)
     return S.concat(parts)
+
+
+def _props(rng: np.random.Generator, props: np.ndarray) -> list[S.Mesh]:
+    """Meshes of street furniture rows (x, z, kind, radius, height) standing on the road plane
+    (kind: index in dense.PROP_KINDS, 0 tree: trunk and a crown above car height; 1 post; 2 bush)."""
+    out = []
+    for x, z, kind, r, h in props:
+        base = np.array([x, 0.0, z])
+        if int(kind) == 0:
+            out.append(S.cylinder(base + [0, -h / 2, 0], r, h / 2, axis=1, sides=8, tex=S.TEX_BARK,
+                                  colour=np.array([0.35, 0.25, 0.18]) * rng.uniform(0.8, 1.2)))
+            c = float(rng.uniform(1.0, 2.0))
+            # the crown's lowest point stays above h - 0.1 c >= 2.4 m: over any car or pedestrian
+            out.append(S.blob(base + [0, -h - c * 0.8, 0], (c, c * 0.9, c), tex=S.TEX_FOLIAGE,
+                              colour=np.array([0.2, 0.45, 0.15]) * rng.uniform(0.7, 1.3)))
+        elif int(kind) == 2:
+            out.append(S.blob(base + [0, -h / 2, 0], (r, h / 2, r), tex=S.TEX_FOLIAGE,
+                              colour=np.array([0.22, 0.4, 0.16]) * rng.uniform(0.7, 1.3)))
+        else:
+            out.append(S.cylinder(base + [0, -h / 2, 0], r, h / 2, axis=1, sides=6, tex=S.TEX_METAL,
+                                  colour=(0.45, 0.47, 0.5)))
+            if rng.random() < 0.5:  # a sign plate at 2-2.6 m
+                plate = S.prism(-0.35, 0.35, -0.35, 0.35, -0.03, 0.03, tex=S.TEX_PAINT, colour=rng.uniform(0.2, 0.9, 3))
+                out.append(plate.transformed(yaw_matrix(rng.uniform(-np.pi, np.pi)), base + [0, -rng.uniform(2.0, 2.6), 0]))
+    return out
 
 
 def _blocked(keep_out, s0: float, s1: float, o0: float, o1: float) -> bool:

@@ -129,6 +129,9 @@ class World:
     ego_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
     # (M, 3) road coordinates (s, o, radius) that scenery must keep clear of (replayed traffic)
     keep_out: np.ndarray | None = None
+    # (M, 5) street furniture (x, z, kind, radius, height), world frame: scenery, not objects
+    # (dense scene: dense.PROP_KINDS; rendered as background, never labeled)
+    props: np.ndarray | None = None
 
     @property
     def frames(self) -> int:
@@ -269,18 +272,19 @@ def generate_world(seed: int, config: WorldConfig | None = None) -> World:
     cam_to_world[:, 1, 3] = -cfg.camera_height
     cam_to_world[:, 2, 3] = ez
 
-    keep_out = None
+    keep_out, props = None, None
     if dense:
         from plot_train.data.synthetic.dense import junction_keep_out, place_dense_agents
 
         s_j = float(s_ego[-1] + rng.uniform(8.0, 35.0)) if rng.random() < 0.7 else None
-        agents = place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw_obj, s_j)
+        agents, props = place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw_obj, s_j)
         keep_out = junction_keep_out(road, s_j) if s_j is not None else None
     else:
         agents = _place_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw_obj)
     return World(
         seed=int(seed), config=cfg, road=road, cam_to_world=cam_to_world, agents=agents,
         scenery_seed=int(rng.integers(2**31)), ego_speed=speeds, keep_out=keep_out,
+        props=props,
     )
 
 
