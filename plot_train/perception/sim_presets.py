@@ -126,11 +126,13 @@ CLASSIC = SimPreset(
 # to the scene (plus a weak one fresh per frame), bleeding across object edges, relative error
 # growing with range.
 # Calibrated with tools/calibrate_sim.py on the dense world (docs/bench/synthetic.md, "Calibration
-# of default"): tuning world (seed 700) depth RMSE 3.60 m and camera ATE 0.185 m per 20-frame window
-# at world_rel 0.060, then world_rel 0.063 for the paper's 3.72 m (its ATE: 0.204 m). Detector and
+# of default"): on three tuning worlds (seeds 700-702, 12 windows) frame_scale 0.008 left PLOT's
+# camera ATE at 0.14 / 0.12 / 0.30 m per 20-frame window (the per-frame scale error is what drags
+# the registration); 0.012 puts their mean at 0.23 m (band 0.15-0.30, paper 0.204), world_rel
+# 0.060 brings depth RMSE back to about the paper's 3.72 m. Held out: seeds 900, 901. Detector and
 # tracker as in classic.
-MONOCULAR_DEPTH = DepthNoise(base_rel=0.02, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.008,
-                             world_rel=0.063)
+MONOCULAR_DEPTH = DepthNoise(base_rel=0.02, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.012,
+                             world_rel=0.060)
 DEFAULT = replace(CLASSIC, name="default", depth=MONOCULAR_DEPTH)
 
 TINY_TRACKER = TrackerNoise(pixel_sigma=1.5, drift_sigma=0.35, lose_prob=0.35, false_visible=0.05,

@@ -163,9 +163,10 @@ def _default_world_realism(tmp_path):
 def test_default_synth_world_meets_kitti_realism(tmp_path):
     """Issue 15's figures on a 4-sequence world of ``plot-train synth`` defaults (1242 x 375, 60 frames).
 
-    Met: objects per frame, car depth median, pedestrian 2D height, the level-2 share. The level-0
-    and level-1 shares are not (about 66 / 12 % against KITTI's 47 / 29 %: too few partial
-    occluders); ``test_..._occlusion_shares`` records that as a strict xfail."""
+    Met on seed 0: objects per frame, car depth median, pedestrian 2D height, the level-2 share.
+    The level-0 / level-1 shares are met on seed 1 (49 / 25 / 26 %) but not on seed 0 (71 / 9 / 21 %
+    against KITTI's 47 / 29 / 22 %): with 4 sequences the shares swing +-10 points between seeds;
+    ``test_..._occlusion_shares`` records seed 0 as a strict xfail (docs/bench/synthetic.md)."""
     ok, ours, kitti = _default_world_realism(tmp_path)
     met = {k: ok[k] for k in ("objects", "car_depth", "ped_height", "car_occlusion_2")}
     assert all(met.values()), (met, ours, kitti)
@@ -174,7 +175,7 @@ def test_default_synth_world_meets_kitti_realism(tmp_path):
 @pytest.mark.slow
 @pytest.mark.realdata
 @pytest.mark.skipif(not KITTI_LABELS.is_file(), reason=f"no KITTI object labels at {KITTI_LABELS}")
-@pytest.mark.xfail(strict=True, reason="issue 15 open: dense-scene car occlusion 0 / 1 shares ~66 / 12 % vs 47 / 29 %")
+@pytest.mark.xfail(strict=True, reason="issue 15 open: seed 0 car occlusion 0 / 1 shares 71 / 9 % vs 47 / 29 % (seed 1 meets them)")
 def test_default_synth_world_meets_kitti_occlusion_shares(tmp_path):
     ok, ours, kitti = _default_world_realism(tmp_path)
     assert ok["car_occlusion_0"] and ok["car_occlusion_1"], (ours, kitti)
