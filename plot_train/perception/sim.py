@@ -27,7 +27,7 @@ from plot_train.perception.registry import DEPTHS, SEGMENTERS, TRACKERS, BuildCo
 from plot_train.perception.sim_presets import SimPreset, get_preset
 
 # streams of independent random numbers (one per use)
-_S_DEPTH, _S_SEQ, _S_DET, _S_TRACK, _S_FP, _S_PERTRACK = 1, 2, 3, 4, 5, 6
+_S_DEPTH, _S_SEQ, _S_DET, _S_TRACK, _S_FP, _S_PERTRACK, _S_FRAME_SCALE = 1, 2, 3, 4, 5, 6, 7
 
 PROMPT_SYNONYMS = {
     "car": "Car", "cars": "Car", "vehicle": "Car", "automobile": "Car",
@@ -160,6 +160,8 @@ class SimDepth(_SimBase):
             field = cv2.resize(rng.standard_normal((gh, gw)), (W, H), interpolation=cv2.INTER_CUBIC)
             field = field / (field.std() + 1e-9)
             out = out * (1.0 + n.base_rel * (0.35 + out / 30.0) * field)
+        if n.world_rel > 0:
+            out = out * (1.0 + n.world_rel * (0.35 + out / 30.0) * self._world_field(seq, gt, t, d))
         if n.range_noise > 0:
             out = out * (1.0 + n.range_noise * rng.standard_normal((H, W)))
         if n.patch_noise > 0:
@@ -172,6 +174,8 @@ class SimDepth(_SimBase):
             scale *= 1.0 + n.scale_bias * _rng(self.seed, _S_SEQ, seq).standard_normal()
         if n.temporal_jitter > 0:
             scale *= 1.0 + n.temporal_jitter * rng.standard_normal()
+        if n.frame_scale > 0:  # its own stream: the Tab. 6 jitter rows add to it unchanged
+            scale *= 1.0 + n.frame_scale * _rng(self.seed, _S_FRAME_SCALE, seq, t).standard_normal()
         out = np.where(valid, np.maximum(out * scale, 0.05), 0.0).astype(np.float32)
         out = _resize(out, (frame.height, frame.width))
         K_est = None
@@ -182,6 +186,24 @@ class SimDepth(_SimBase):
                 K_est[0, 0] *= f
                 K_est[1, 1] *= f
         return DepthPrediction(depth=out, K=K_est)
+
+
+    def _world_field(self, seq: str, gt, t: int, d: np.ndarray) -> np.ndarray:
+        """(H, W) unit-std smooth field anchored to the scene: a sum of 8 plane waves (wavelengths
+        8-40 m, seeded per sequence) over the camera-0 coordinates of each pixel's true 3D point,
+        so one surface keeps its error from frame to frame as a monocular model's does."""
+        r = _rng(self.seed, _S_SEQ, seq, 13)
+        k = r.standard_normal((8, 3))
+        k[:, 1] *= 0.3  # flatter along the vertical: errors follow surfaces, not heights
+        k *= (2 * np.pi / r.uniform(8.0, 40.0, 8) / np.linalg.norm(k, axis=1))[:, None]
+        phase = r.uniform(0, 2 * np.pi, 8)
+        H, W = d.shape
+        K = gt.K
+        u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        pc = np.stack([(u - K[0, 2]) / K[0, 0] * d, (v - K[1, 2]) / K[1, 1] * d, d], -1)
+        P = gt.poses[t]
+        pw = pc @ P[:3, :3].T + P[:3, 3]
+        return np.sqrt(2.0 / 8.0) * np.cos(pw @ k.T + phase).sum(-1)
 
 
 @SEGMENTERS.register

@@ -2,7 +2,8 @@
 
 Each preset is three frozen dataclasses (depth, detector, tracker). ``clean`` is the ground
 truth; ``default`` is calibrated to the paper's anchors (tools/calibrate_sim.py, figures in
-docs/bench/synthetic.md); the other presets are the rows of the paper's Tab. 6
+docs/bench/synthetic.md) with monocular-like depth error; ``classic`` is the default before
+issue 15 (smooth per-frame field, per-sequence scale; the demo pins it); the other presets are the rows of the paper's Tab. 6
 (``tab/tab6_depth_tracker``): ``default`` plus the injected noise of that row.
 
 Noise kinds (what each parameter means, units):
@@ -19,6 +20,13 @@ Noise kinds (what each parameter means, units):
                        square patch of ``patch_size`` px (at 1242 width)
         temporal_jitter Tab. 6 "Temporal Jitter": d *= s_t with s_t ~ N(1, temporal_jitter) per frame
         focal_error    std of the relative focal error of the estimated intrinsics (when asked)
+        frame_scale    std of a per-frame global scale error, d *= 1 + frame_scale * N(0, 1) (a
+                       monocular model's scale wanders from frame to frame; drawn apart from
+                       temporal_jitter, so the Tab. 6 jitter rows add to it)
+        world_rel      std of a smooth relative error field anchored to the scene (plane waves of
+                       8-40 m wavelength over each pixel's true 3D point, seeded per sequence),
+                       amplitude growing with range as base_rel's: one surface keeps its error
+                       from frame to frame, as a monocular model's does
     Detector (per visible GT instance and frame):
         p_near, range_slope  detection probability of a fully visible object
                        p(z) = clip(p_near - range_slope * max(z - 10 m, 0), p_min, p_max)
@@ -56,6 +64,8 @@ class DepthNoise:
     patch_size: int = 32
     temporal_jitter: float = 0.0
     focal_error: float = 0.0
+    frame_scale: float = 0.0
+    world_rel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -99,11 +109,12 @@ class SimPreset:
 
 CLEAN = SimPreset("clean", DepthNoise(), DetectorNoise(), TrackerNoise())
 
-# Calibrated with tools/calibrate_sim.py (docs/bench/synthetic.md): depth RMSE 3.60 / 3.88 m on pixels
-# with GT depth <= 80 m (tuning / held-out world; paper 3.72); detector recall 66 / 56 / 51 % and
-# 65 / 55 / 49 % at 0-30 / 30-50 / 50+ m (paper 66 / 60 / 48).
-DEFAULT = SimPreset(
-    "default",
+# The default before issue 15, kept by name (the demo and the tests that rely on its numbers pin it).
+# Calibrated with tools/calibrate_sim.py on the classic world (docs/bench/synthetic.md): depth RMSE
+# 3.60 / 3.88 m on pixels with GT depth <= 80 m (tuning / held-out world; paper 3.72); detector recall
+# 66 / 56 / 51 % and 65 / 55 / 49 % at 0-30 / 30-50 / 50+ m (paper 66 / 60 / 48).
+CLASSIC = SimPreset(
+    "classic",
     DepthNoise(base_rel=0.071, scale_bias=0.03, edge_blur=1.5, focal_error=0.03),
     DetectorNoise(p_near=0.70, range_slope=0.0025, p_min=0.05, p_max=0.97, occlusion_power=0.6,
                   track_spread=0.2, min_pixels=40, boundary_px=2.0, bleed_prob=0.05, fp_rate=0.3,
@@ -111,12 +122,26 @@ DEFAULT = SimPreset(
     TrackerNoise(pixel_sigma=0.5, drift_sigma=0.12, lose_prob=0.15, false_visible=0.02, false_occluded=0.03),
 )
 
+# Monocular-like depth (issue 15): a per-frame global scale, a smooth low-frequency field anchored
+# to the scene (plus a weak one fresh per frame), bleeding across object edges, relative error
+# growing with range.
+# Calibrated with tools/calibrate_sim.py on the dense world (docs/bench/synthetic.md, "Calibration
+# of default"): on three tuning worlds (seeds 700-702, 12 windows) frame_scale 0.008 left PLOT's
+# camera ATE at 0.14 / 0.12 / 0.30 m per 20-frame window (the per-frame scale error is what drags
+# the registration); 0.012 puts their mean at 0.23 m (band 0.15-0.30, paper 0.204), world_rel
+# 0.060 brings depth RMSE back to about the paper's 3.72 m. Held out: seeds 900, 901. Detector and
+# tracker as in classic.
+MONOCULAR_DEPTH = DepthNoise(base_rel=0.02, scale_bias=0.01, edge_blur=3.0, focal_error=0.03, frame_scale=0.012,
+                             world_rel=0.060)
+DEFAULT = replace(CLASSIC, name="default", depth=MONOCULAR_DEPTH)
+
 TINY_TRACKER = TrackerNoise(pixel_sigma=1.5, drift_sigma=0.35, lose_prob=0.35, false_visible=0.05,
                             false_occluded=0.08)
 
 PRESETS: dict[str, SimPreset] = {
     "clean": CLEAN,
     "default": DEFAULT,
+    "classic": CLASSIC,
     # Tab. 6 rows: the default models plus the injected noise of the row
     "tiny_tracker": replace(DEFAULT, name="tiny_tracker", tracker=TINY_TRACKER),
     "range0.04_patch0.3": replace(DEFAULT, name="range0.04_patch0.3",
