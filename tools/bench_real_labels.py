@@ -22,7 +22,8 @@ What one run does (every labeler call goes through the ``plot-train`` command li
        per object BEV and 3D IoU, centre error, heading error (wrapped; flipped when over 90 deg),
        relative size error; recall at 3D IoU 0.5 and 0.3 for moderate (truncation <= 0.5,
        occlusion <= 1, 2D height >= 25 px) and all objects. Scored as written, and beside it with
-       the labels moved by the P2 offset into camera 0's frame (what issue 14 item 1 will do).
+       the labels moved by the P2 offset into camera 2's own frame (+t_2: what PLOT wrote before
+       issue 14 item 1, so that row reproduces the older runs' "as written" figures).
        ``plot-train evaluate --classes Car`` (KITTI AP R40) of the labeled frames.
     3. Camera motion: a LiDAR reference this tool computes with Open3D point-to-plane ICP, vehicle
        clusters removed, each keyframe (every ``--keyframe-every`` frames) registered to the previous
@@ -33,9 +34,9 @@ What one run does (every labeler call goes through the ``plot-train`` command li
        image with the projected 3D boxes (both projected with the full P_rect_02, as a label_2 reader does).
     5. Markdown tables on stdout and ``WORK/results.json``.
 
-Frames: KITTI ``label_2`` is in rectified camera 0's frame; PLOT today writes camera 2's own frame
-(rectified camera 0 + t_2, t_2 = K^-1 P_rect_02[:, 3], x ~ 0.06 m), so the "as written" rows hold that
-offset. Poses: cam_t -> cam_0 of camera 2 (KITTI odometry rows). Method and figures:
+Frames: KITTI ``label_2`` is in rectified camera 0's frame, and so is what PLOT writes (it reasons in
+camera 2's own frame, rectified camera 0 + t_2, t_2 = K^-1 P_rect_02[:, 3], x ~ 0.06 m, and subtracts
+t_2 on the way out). Poses: cam_t -> cam_0 of camera 2 (KITTI odometry rows). Method and figures:
 docs/bench/real_labels.md.
 """
 
@@ -388,8 +389,8 @@ def score_frame(gt: GroundTruthFrame, labels: list, sidecar: dict | None = None,
                 gate_m: float = 2.0) -> list[ObjectScore]:
     """Scores of every ground-truth vehicle of one frame against the frame's vehicle labels.
 
-    ``shift`` (3,) metres is subtracted from the label locations first (the P2 offset: camera 2's own
-    frame -> rectified camera 0); ``sidecar`` (of the label file) gives motion and flags."""
+    ``shift`` (3,) metres is subtracted from the label locations first (minus the P2 offset: rectified
+    camera 0 -> camera 2's own frame); ``sidecar`` (of the label file) gives motion and flags."""
     from plot_train.data.kitti.labels import objects_to_box7
     from plot_train.geometry.iou import iou_3d as iou3d_fn
     from plot_train.geometry.iou import iou_bev
@@ -768,7 +769,7 @@ def montage(paths: list[Path], out: Path, width: int = 900, colours: int = 64) -
 @dataclass
 class SourceRun:
     """One box source labeled and scored: the label run's folder and wall time, the scores as written
-    and with the labels moved into camera 0 (``scores_cam0``), the labels per labeled frame, the
+    and with the labels moved into camera 2's own frame (``scores_cam2``), the labels per labeled frame, the
     ``plot-train evaluate`` JSON, the run's poses (cam_t -> cam_0 of camera 2) and, per score, the
     best 2D IoU of a box of the source with that ground truth (``box_iou``: what PLOT was given)."""
 
@@ -777,7 +778,7 @@ class SourceRun:
     out: Path
     seconds: float
     scores: list
-    scores_cam0: list
+    scores_cam2: list
     labels: dict
     evaluate: dict
     poses: np.ndarray
@@ -797,7 +798,7 @@ def run_source(name: str, seq, data: Path, gt_frames: list[GroundTruthFrame], wo
         objs, side = read_run_labels(out, seq.name, g.raw_index)
         labels[g.raw_index] = objs
         scores += score_frame(g, objs, side, gate_m=gate_m)
-        scores0 += score_frame(g, objs, side, shift=offset, gate_m=gate_m)
+        scores0 += score_frame(g, objs, side, shift=-offset, gate_m=gate_m)
         box_iou += source_box_iou(g, boxes / seq.name / f"{g.raw_index:010d}.txt")
     ev = run_evaluate(gt_frames, out / seq.name / "label_2", work / f"evaluate_{name}")
     poses = read_poses(out / "poses" / f"{seq.name}.txt")
@@ -906,7 +907,7 @@ def objects_table(run: SourceRun) -> str:
 
 
 def summary_table(runs: list[SourceRun]) -> str:
-    """Per source x (moderate, all) x (as written, moved to camera 0): how many were given a 2D box
+    """Per source x (moderate, all) x (as written, moved to camera 2): how many were given a 2D box
     (IoU >= 0.5), recall and medians."""
     head = ("| boxes | objects | labels | n | given a box | matched | recall 3D IoU 0.5 | recall 0.3 | "
             "median BEV IoU | median 3D IoU | median centre err (m) | median heading err (deg) | flipped | "
@@ -914,7 +915,7 @@ def summary_table(runs: list[SourceRun]) -> str:
     rows = []
     for run in runs:
         box_iou = run.box_iou or [float("nan")] * len(run.scores)
-        for frame_name, scores in (("as written", run.scores), ("moved to camera 0", run.scores_cam0)):
+        for frame_name, scores in (("as written", run.scores), ("moved to camera 2 (+t_2)", run.scores_cam2)):
             for subset in ("moderate", "all"):
                 keep = [k for k, s in enumerate(scores) if s.moderate or subset == "all"]
                 m = summarise([scores[k] for k in keep])
@@ -970,7 +971,7 @@ def results_json(seq, gt_frames, offset, runs: list[SourceRun], motion: dict, ar
         "label_config": None if args.label_config is None else str(args.label_config), "labeled_frames":
             {g.raw_index: g.object_id for g in gt_frames}, "p2_offset_m": offset.tolist(),
         "sources": {r.name: {"label_seconds": r.seconds, "as_written": summ(r.scores),
-                             "camera0": summ(r.scores_cam0), "objects": [asdict(s) for s in r.scores],
+                             "camera2": summ(r.scores_cam2), "objects": [asdict(s) for s in r.scores],
                              "given_box_iou": r.box_iou,
                              "evaluate": r.evaluate} for r in runs},
         "camera_motion": {**{k: v for k, v in motion.items() if k != "parked"},

@@ -1,6 +1,7 @@
 """The detector's own small camera maths (so ``monodetr`` needs nothing but torch).
 
-Convention: KITTI rectified camera frame of camera 2 -- x right, y down, z forward, metres.
+Convention: KITTI's rectified camera frame, camera 0's (the frame of ``label_2``), which P2 projects
+into image 2 -- x right, y down, z forward, metres.
 ``P2`` is the (3, 4) projection of the *network image* (pixels, u right, v down, pixel centres at
 integers): ``[u*s, v*s, s] = P2 @ [x, y, z, 1]``. KITTI's P2 has a translation column
 ``(tx, ty, tz)`` (camera 2 sits ~6 cm left of camera 0, the rect frame's origin), so

@@ -17,7 +17,7 @@ import numpy as np
 class LabelSet:
     """KITTI objects of many frames, one array entry per object (all arrays share length N).
 
-    Fields (KITTI ``label_2`` columns, rectified camera frame of camera 2, metres, radians):
+    Fields (KITTI ``label_2`` columns, rectified camera 0 frame, metres, radians):
         frame: (N,) int, index into ``frame_names``.
         type: (N,) str, class name as written in the file (compared case-insensitively, as the
             devkit's ``strcasecmp`` does).

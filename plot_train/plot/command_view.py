@@ -99,7 +99,10 @@ def run_jobs(layout: str, data: Path, size: int, run_dir: Path) -> list:
 
 
 def record_from_run(run_dir: Path, job, marker: Path, data: Path):
-    """The offline feed: a WindowRecord of one finished window of a run (module docstring)."""
+    """The offline feed: a WindowRecord of one finished window of a run (module docstring). Labels are
+    read from label_2's frame back into the image's camera (``Frame.rect_to_cam_offset``), where
+    ``cam_to_ref``, the clouds and the live feed's labels are."""
+    from plot_train.data.kitti.labels import from_label_frame
     from plot_train.plot.rerun_recording import WindowRecord, truth_for_window
 
     info = json.loads(marker.read_text())
@@ -115,6 +118,7 @@ def record_from_run(run_dir: Path, job, marker: Path, data: Path):
     for t, name in enumerate(names):
         if name is not None:
             objects[t], track_ids[t], motion[t], flags[t] = read_labels(run_dir / job.label_dir / f"{name}.txt")
+            objects[t] = from_label_frame(objects[t], window.frames[t].rect_to_cam_offset)
     key = job.frame_names[0] if job.kind == "keyframe" else None
     tracks = read_tracks(run_dir / "tracks" / f"{job.name}.npz", T)
     return WindowRecord(

@@ -28,6 +28,14 @@ source reads from):
 (:class:`plot_train.plot.label_cache.LabelCache`), keyed by the window's identity, the labeler config
 and the backends' identities; the entry's body holds the window's KITTI label lines per frame, track
 ids, motion, flags, cam_to_ref, log and stats (:func:`labels_to_body`).
+
+Frames: both stores write label lines in KITTI's ``label_2`` frame, rectified camera 0: PLOT's
+objects (camera t's own frame, K alone) moved by each frame's metric P2 offset
+(:func:`written_objects`; zero on synthetic worlds). ``cam_to_ref``, the poses and the sidecars
+stay as they are: camera poses of the image's camera (camera 2's own frame), and no 3D fields. A
+reader that puts labels back into PLOT's frame adds the offset again
+(:func:`plot_train.data.kitti.labels.from_label_frame` with ``Frame.rect_to_cam_offset``); the
+trainer reads them as written (it projects with the full P2).
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ from typing import Protocol
 
 import numpy as np
 
-from plot_train.data.kitti.labels import format_label_line, parse_label_line, read_label_file
+from plot_train.data.kitti.labels import format_label_line, parse_label_line, read_label_file, to_label_frame
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.plot.label_cache import LabelCache, cache_key
 from plot_train.plot.sequence import FinishedWindow, LabeledWindow
@@ -55,6 +63,17 @@ class LabelStore(Protocol):
     def write_window(self, task: WindowTask, labeled: LabeledWindow) -> int: ...
 
     def read_frame(self, task: WindowTask, frame: int | None = None) -> list[KittiObject]: ...
+
+
+def label_offsets(window) -> np.ndarray:
+    """(T, 3) metres: each frame's ``Frame.rect_to_cam_offset`` (PLOT's frame = label_2's + offset)."""
+    return np.array([f.rect_to_cam_offset for f in window.frames], np.float64).reshape(-1, 3)
+
+
+def written_objects(labels, t: int, offsets: np.ndarray | None) -> list[KittiObject]:
+    """Frame t's objects of a WindowLabels as a label file holds them: in rectified camera 0, i.e.
+    PLOT's location minus ``offsets[t]`` (metres; None = no offset)."""
+    return labels.objects[t] if offsets is None else to_label_frame(labels.objects[t], offsets[t])
 
 
 def _written_frames(task: WindowTask, labeled: LabeledWindow) -> list[int]:
@@ -90,10 +109,11 @@ class KittiFolderStore:
         from plot_train.data.kitti.sidecar import write_sidecar
 
         labels = labeled.labels
+        offsets = label_offsets(labeled.window)
         written = 0
         for name, t in zip(task.frame_names, _written_frames(task, labeled)):
             path = self.label_path(task.label_dir, name)
-            objs = labels.objects[t]
+            objs = written_objects(labels, t, offsets)
             write_label_file(path, objs)
             write_sidecar(path, {
                 "track_ids": labels.track_ids[t], "motion": labels.motion[t], "flags": labels.flags[t],
@@ -172,17 +192,18 @@ class KittiFolderStore:
 
 
 # ---------------------------------------------------------------------------------- label cache
-def labels_to_body(labels, window_identity: dict) -> dict:
+def labels_to_body(labels, window_identity: dict, offsets: np.ndarray | None = None) -> dict:
     """A :class:`plot_train.plot.pipeline.WindowLabels` as a JSON-serialisable cache body.
 
-    Objects are stored as KITTI label lines (the same text ``plot-train label`` writes), so an
-    entry holds exactly what a label file would.
+    Objects are stored as KITTI label lines (the same text ``plot-train label`` writes, in label_2's
+    frame: ``offsets`` (T, 3) metres as :func:`label_offsets` gives them, None = none), so an entry
+    holds exactly what a label file would.
     """
     frames = []
     for t, fid in enumerate(labels.frame_ids):
         frames.append({
             "frame": int(fid),
-            "lines": [format_label_line(o) for o in labels.objects[t]],
+            "lines": [format_label_line(o) for o in written_objects(labels, t, offsets)],
             "track_ids": [int(i) for i in labels.track_ids[t]],
             "motion": list(labels.motion[t]),
             "flags": [list(f) for f in labels.flags[t]],
@@ -224,7 +245,8 @@ class LabelCacheStore:
         return self.cache.contains(self.key(task))
 
     def write_window(self, task: WindowTask, labeled: LabeledWindow) -> int:
-        self.cache.store(self.key(task), labels_to_body(labeled.labels, task.identity()))
+        body = labels_to_body(labeled.labels, task.identity(), label_offsets(labeled.window))
+        self.cache.store(self.key(task), body)
         return sum(len(o) for o in labeled.labels.objects)
 
     def read_frame(self, task: WindowTask, frame: int | None = None) -> list[KittiObject]:
@@ -236,4 +258,8 @@ class LabelCacheStore:
     def get_or_label(self, task: WindowTask, label: Callable[[], LabeledWindow]) -> tuple[dict, bool]:
         """The entry body of ``task``, labeled (``label()``) and stored under the key's lock when missing;
         and whether it was a hit (:meth:`LabelCache.get_or_compute`)."""
-        return self.cache.get_or_compute(self.key(task), lambda: labels_to_body(label().labels, task.identity()))
+        def body() -> dict:
+            labeled = label()
+            return labels_to_body(labeled.labels, task.identity(), label_offsets(labeled.window))
+
+        return self.cache.get_or_compute(self.key(task), body)

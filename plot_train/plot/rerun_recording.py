@@ -168,12 +168,20 @@ def track_colour(track_id: int) -> tuple[int, int, int]:
     return int(255 * r), int(255 * g), int(255 * b)
 
 
-def as_written(objects: list[KittiObject]) -> list[KittiObject]:
-    """The objects as their label file holds them (its printed precision), so that a live recording
-    shows the same boxes as one made later from the files."""
-    from plot_train.data.kitti.labels import format_label_line, parse_label_line
+def as_written(objects: list[KittiObject], offset: np.ndarray | None = None) -> list[KittiObject]:
+    """The objects (in the image's camera) as their label file holds them: moved into label_2's frame
+    by ``offset`` (metres, ``Frame.rect_to_cam_offset``; None = none), printed, read and moved back,
+    so that a live recording shows the same boxes as one made later from the files."""
+    from plot_train.data.kitti.labels import (
+        format_label_line,
+        from_label_frame,
+        parse_label_line,
+        to_label_frame,
+    )
 
-    return [parse_label_line(format_label_line(o, i)) for i, o in enumerate(objects)]
+    off = np.zeros(3) if offset is None else offset
+    printed = [parse_label_line(format_label_line(o, i)) for i, o in enumerate(to_label_frame(objects, off))]
+    return from_label_frame(printed, off)
 
 
 def record_from_labeling(name: str, window, perception, labels, truth: list[list[KittiObject]] | None = None
@@ -188,8 +196,9 @@ def record_from_labeling(name: str, window, perception, labels, truth: list[list
     return WindowRecord(
         name=name, sequence=window.sequence, frame_names=[f"{f.key[1]:06d}" for f in frames],
         K=np.asarray(frames[0].K, np.float64), cam_to_ref=np.asarray(labels.cam_to_ref, np.float64),
-        images=[f.image for f in frames], objects=[as_written(o) for o in labels.objects], track_ids=labels.track_ids,
-        motion=labels.motion, flags=labels.flags, truth=truth, clouds=dict(labels.clouds or {}),
+        images=[f.image for f in frames],
+        objects=[as_written(o, f.rect_to_cam_offset) for o, f in zip(labels.objects, frames)],
+        track_ids=labels.track_ids, motion=labels.motion, flags=labels.flags, truth=truth, clouds=dict(labels.clouds or {}),
         tracks=g.tracks if g is not None else None, background=g.background if g is not None else None,
         instances=perception.instances if perception is not None else None,
         depths=perception.depths if perception is not None else None, keyframe=window.keyframe,
@@ -204,7 +213,7 @@ def truth_for_window(data: Path, window, keyframe_name: str | None = None) -> li
     (``DATA/training/label_2``) on the keyframe ``keyframe_name`` of a keyframe window.
     DontCare entries are left out.
     """
-    from plot_train.data.kitti.labels import read_label_file
+    from plot_train.data.kitti.labels import from_label_frame, read_label_file
 
     data = Path(data)
     T = len(window.frames)
@@ -217,12 +226,10 @@ def truth_for_window(data: Path, window, keyframe_name: str | None = None) -> li
     if keyframe_name is None or window.keyframe is None or not path.is_file():
         return None
     frame = window.frames[window.keyframe]
-    shift = np.linalg.solve(np.asarray(frame.K, np.float64), np.asarray(frame.p2_offset, np.float64))
     out: list[list[KittiObject]] = [[] for _ in range(T)]
-    for o in read_label_file(path):
-        if o.type != "DontCare":
-            o.location = o.location + shift  # rectified camera 0 -> the image's camera (P2 offset, metres)
-            out[window.keyframe].append(o)
+    # rectified camera 0 -> the image's camera (P2 offset, metres)
+    out[window.keyframe] = from_label_frame([o for o in read_label_file(path) if o.type != "DontCare"],
+                                            frame.rect_to_cam_offset)
     return out
 
 

@@ -5,6 +5,8 @@ A training keyframe of a synthetic world can have been labeled in either of its 
 (sequence windows), ``--layout kitti-object`` writes ``OUT/training/label_2/NNNNNN.txt`` per keyframe
 (keyframe windows). The sequence layout's file is read when both exist. A frame with no file is an
 error (the pre-labeling is incomplete), not an empty frame; the KITTI-folder store says which.
+Objects come back as written, in label_2's frame (rectified camera 0), which is what the trainer
+wants: it projects them with the full P2, so nothing here moves them into PLOT's camera-2 frame.
 """
 
 from __future__ import annotations

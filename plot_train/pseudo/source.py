@@ -13,7 +13,8 @@ locking and torn-entry rules).
 
 With ``labels_dir`` (the output of ``plot-train label``), frames are read from those files
 instead (:class:`plot_train.plot.label_store.KittiFolderStore`): pre-labeling and labeling on the
-fly give the same data (a test checks it).
+fly give the same data (a test checks it). Either way the objects are label_2 lines (rectified
+camera 0, as :mod:`plot_train.plot.label_store` writes them), the frame the trainer projects with P2.
 
 :class:`LabelSource` is the protocol training depends on: any object with ``__call__(frame_id)``
 and ``prefetch()`` serves.

@@ -16,6 +16,10 @@ Merge rule (per training keyframe; distances in the BEV plane x-z of the keyfram
    PLOT window has a prediction of the same class within ``agree_distance`` of it once both are
    mapped into one camera frame with PLOT's own camera poses (``cam_to_ref``). Moving objects can
    fail that test; that costs recall, never adds a label that only one frame saw.
+
+Frames: PLOT labels and predictions are both in KITTI's label_2 frame (rectified camera 0), so
+rules 1-3 compare them as they are; ``cam_to_ref`` is a pose of the image's camera, so a location is
+moved into that camera (+ the keyframe's metric P2 offset, ``offsets``) before it is mapped.
 """
 
 from __future__ import annotations
@@ -53,19 +57,24 @@ def _xz(o: KittiObject) -> np.ndarray:
     return np.array([o.location[0], o.location[2]])
 
 
-def _to_ref(o: KittiObject, cam_to_ref: np.ndarray) -> np.ndarray:
-    p = cam_to_ref[:3, :3] @ o.location + cam_to_ref[:3, 3]
+def _to_ref(o: KittiObject, cam_to_ref: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """BEV (x, z) in the reference camera of a label_2 object: into the image's camera (+ offset, metres), then mapped."""
+    p = cam_to_ref[:3, :3] @ (o.location + offset) + cam_to_ref[:3, 3]
     return np.array([p[0], p[2]])
 
 
 def merge_window(frames: dict[str, tuple[list[KittiObject], list[list[str]], list[KittiObject], np.ndarray]],
-                 rule: MergeRule, stats: MergeStats) -> dict[str, list[KittiObject]]:
+                 rule: MergeRule, stats: MergeStats,
+                 offsets: dict[str, np.ndarray] | None = None) -> dict[str, list[KittiObject]]:
     """Merge the keyframes of one PLOT window.
 
     ``frames``: frame id -> (PLOT objects, their flags, predictions, cam_to_ref (4, 4) of that
-    keyframe). Returns frame id -> merged objects.
+    keyframe); ``offsets``: frame id -> (3,) metric P2 offset (label_2 frame -> image camera; a frame
+    not in it, or None, has none). Returns frame id -> merged objects.
     """
-    in_ref = {fid: [(_to_ref(p, T), p) for p in preds] for fid, (_, _, preds, T) in frames.items()}
+    offsets = offsets or {}
+    in_ref = {fid: [(_to_ref(p, T, np.asarray(offsets.get(fid, np.zeros(3)), float)), p) for p in preds]
+              for fid, (_, _, preds, T) in frames.items()}
     out = {}
     for fid, (plot_objs, flags, preds, _T) in frames.items():
         merged = []
@@ -97,8 +106,10 @@ def merge_window(frames: dict[str, tuple[list[KittiObject], list[list[str]], lis
 
 
 def merge_predictions(source: PlotLabelSource, predictions: dict[str, list[KittiObject]],
-                      rule: MergeRule = MergeRule()) -> tuple[dict[str, list[KittiObject]], MergeStats]:
-    """Merged labels of every training keyframe of ``source`` (module docstring), and counts."""
+                      rule: MergeRule = MergeRule(), offsets: dict[str, np.ndarray] | None = None
+                      ) -> tuple[dict[str, list[KittiObject]], MergeStats]:
+    """Merged labels of every training keyframe of ``source`` (module docstring), and counts.
+    ``offsets``: frame id -> metric P2 offset (:func:`calib_offsets`; None: none)."""
     from plot_train.plot.label_store import body_frame_objects
 
     by_window: dict[str, list[str]] = {}
@@ -116,8 +127,15 @@ def merge_predictions(source: PlotLabelSource, predictions: dict[str, list[Kitti
             entry = body["frames"][pos]
             T = np.asarray(body["cam_to_ref"][pos], float)
             frames[fid] = (body_frame_objects(body, t), entry["flags"], predictions.get(fid, []), T)
-        merged.update(merge_window(frames, rule, stats))
+        merged.update(merge_window(frames, rule, stats, offsets))
     return merged, stats
+
+
+def calib_offsets(root: str | Path, ids: list[str]) -> dict[str, np.ndarray]:
+    """Frame id -> t = K^-1 P2[:, 3] (metres) from ``root/calib/<id>.txt`` of a KITTI object folder."""
+    from plot_train.data.kitti.calib import read_calib_file
+
+    return {fid: read_calib_file(Path(root) / "calib" / f"{fid}.txt").p2_offset for fid in ids}
 
 
 def dict_source(labels: dict[str, list[KittiObject]]):
@@ -162,7 +180,7 @@ def run_selftrain(cfg, out: Path, rounds: int, *, rule: MergeRule = MergeRule(),
         stats = MergeStats(kept=sum(len(train_source(f)) for f in train_ids)) if r == 0 else None
         if r > 0:
             preds = predict(load_module(ckpt), cfg, train_ids)
-            merged, stats = merge_predictions(train_source, preds, rule)
+            merged, stats = merge_predictions(train_source, preds, rule, calib_offsets(cfg.data.root, train_ids))
             labels_source = dict_source(merged)
         rcfg = cfg if (r == 0 or round_epochs is None) else replace(cfg, "trainer", max_epochs=round_epochs)
         trained = fit(rcfg, out / f"round_{r}", train_label_source=labels_source,

@@ -68,6 +68,10 @@ def test_real_clip_boxes_live_and_offline(tmp_path):
     info = json.loads(marker.read_text())
     cam = np.array(info["cam_to_ref"])
     assert np.linalg.norm(cam[-1, :3, 3]) > 0.3  # the ego car creeps forward: poses are not all identity
+    from plot_train.data.loaders.kitti_raw import load_kitti_raw
+
+    # label files are in rectified camera 0; the recording shows them in the image's camera (+ t_2)
+    t2 = load_kitti_raw(CLIP)[0].frames([0])[0].rect_to_cam_offset
     n_boxes = 0
     for which in ("live.rrd", "view.rrd"):
         rec = read_recording(out / which)
@@ -77,7 +81,7 @@ def test_real_clip_boxes_live_and_offline(tmp_path):
         for t, name in enumerate(info["frames"]):
             objs = read_label_file(out / "clip_sync" / "label_2" / f"{name}.txt")
             n_boxes += len(objs)
-            want = np.array([o.location - [0, o.dims[0] / 2, 0] for o in objs]).reshape(-1, 3) @ cam[t, :3, :3].T \
+            want = np.array([o.location + t2 - [0, o.dims[0] / 2, 0] for o in objs]).reshape(-1, 3) @ cam[t, :3, :3].T \
                 + cam[t, :3, 3]
             got = np.array(rec.at("/world/labels", "Boxes3D:centers", t)).reshape(-1, 3)
             np.testing.assert_allclose(got, want, atol=1e-5, err_msg=f"{which} frame {t}")

@@ -11,6 +11,11 @@ where rounding would hurt): truncated, bbox, dims and location ``%.2f``; occlude
 and ry ``%.4f`` (so alpha = ry - atan2(x, z) survives to ~1e-4 rad, not 0.01); score ``%.4f``
 (so detections rarely tie in the AP ranking). A write-read round trip reproduces every field to
 half a unit of its printed last digit.
+
+Frame: ``location`` is in KITTI's rectified camera 0 frame, which the full ``P2`` projects into
+image 2. PLOT reasons in camera 2's own frame (K alone); :func:`to_label_frame` /
+:func:`from_label_frame` move objects between the two by the frame's metric P2 offset
+(``plot_train.data.frames.Frame.rect_to_cam_offset``).
 """
 
 from __future__ import annotations
@@ -142,3 +147,45 @@ def box7_to_objects(box7: np.ndarray, types: list[str], K: np.ndarray | None = N
 
 
 __all__.append("box7_to_objects")
+
+
+# ---------------------------------------------------------------------------------- label frame
+def _shifted(objects: list[KittiObject], delta: np.ndarray) -> list[KittiObject]:
+    """Copies of ``objects`` with ``location + delta`` (metres) and alpha re-taken from the new origin.
+
+    alpha changes by the change of the viewing ray, atan2(x, z) before minus after, so it keeps
+    alpha = ry - atan2(x, z) where it held and any deviation where it did not; ry, dims, the 2D box
+    and the rest stay as they are (the camera axes are the same, only the origin moves). A zero
+    ``delta`` returns unchanged copies, bit for bit.
+    """
+    import dataclasses
+
+    from plot_train.geometry.rotations import wrap_angle
+
+    d = np.asarray(delta, dtype=np.float64).reshape(3)
+    if not d.any():
+        return [dataclasses.replace(o) for o in objects]
+    out = []
+    for o in objects:
+        loc = o.location + d
+        ray_change = np.arctan2(o.location[0], o.location[2]) - np.arctan2(loc[0], loc[2])
+        out.append(dataclasses.replace(o, location=loc, alpha=float(wrap_angle(o.alpha + ray_change))))
+    return out
+
+
+def to_label_frame(objects: list[KittiObject], offset: np.ndarray) -> list[KittiObject]:
+    """Objects in a frame's own camera (PLOT's frame) -> KITTI ``label_2``'s frame, rectified camera 0.
+
+    ``offset`` (3,) metres is the frame's ``Frame.rect_to_cam_offset`` (t = K^-1 P2[:, 3]): locations
+    become ``location - t`` (alpha follows, see :func:`_shifted`). Returns new objects.
+    """
+    return _shifted(objects, -np.asarray(offset, dtype=np.float64))
+
+
+def from_label_frame(objects: list[KittiObject], offset: np.ndarray) -> list[KittiObject]:
+    """The inverse of :func:`to_label_frame`: ``label_2`` objects (rectified camera 0) -> the frame's
+    own camera, ``location + t`` with ``offset`` = t (3,) metres. Returns new objects."""
+    return _shifted(objects, np.asarray(offset, dtype=np.float64))
+
+
+__all__ += ["to_label_frame", "from_label_frame"]

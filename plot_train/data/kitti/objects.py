@@ -1,7 +1,9 @@
 """The KITTI object record: one line of a ``label_2`` file.
 
-Convention (KITTI object devkit, ``readme.txt``; rectified camera frame of camera 2):
-    x right, y down, z forward, metres.
+Convention (KITTI object devkit, ``readme.txt``):
+    x right, y down, z forward, metres, in KITTI's rectified camera 0 frame, the one the full
+    projection ``P2`` maps into image 2 (label files; PLOT's in-memory labels are in camera 2's own
+    frame, ``plot_train.data.kitti.labels.to_label_frame`` moves them).
     ``location`` is the centre of the box's *bottom* face (y is the largest of the box).
     ``dims`` are (h, w, l) in metres; l lies along the object's own x axis, h along -y.
     ``ry`` is the yaw about +y in [-pi, pi); ry = 0 points the object's l axis along +x.
