@@ -224,8 +224,19 @@ class BoxConfig:
     # (h, w, l) m, KITTI class means; used only for too-sparse clouds and flat axes
     size_priors: dict[str, tuple[float, float, float]] = field(default_factory=_kitti_size_priors)
     recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
+    # the fused object placed in the window's frames where it has no box (plot/projection.py): static
+    # objects by the camera motion, moving ones between two of their boxes; kept where the projected
+    # 2D box keeps projected_min_visible of its area in the image, is projected_min_height px tall and
+    # projected_min_unoccluded of the cloud is not behind the frame's depth
+    project_fused: bool = True
+    projected_min_visible: float = 0.5  # share of the projected 2D box's area inside the image
+    projected_min_height: float = 25.0  # px, the clipped 2D box (KITTI's smallest evaluated height)
+    projected_min_unoccluded: float = 0.3  # share of the cloud's points not hidden by nearer depth
 
     def __post_init__(self) -> None:
+        _check_unit_interval(self, "projected_min_visible", "projected_min_unoccluded")
+        if not self.projected_min_height >= 0:
+            _bad(self, "projected_min_height", "must be >= 0 px")
         priors = {str(k): tuple(float(x) for x in v) for k, v in dict(self.size_priors).items()}
         object.__setattr__(self, "size_priors", priors)
         if not 0 <= self.extent_low < self.extent_high <= 100:
@@ -262,6 +273,7 @@ FLAT_ORDER = (
     "radius_min_points", "dbscan_eps", "dbscan_min_points", "recovered_score_factor",
     "extent_low", "extent_high", "height_low", "height_high", "min_box_points", "size_prior_fallback",
     "complete_flat_axes", "flat_axis_fraction", "size_priors",
+    "project_fused", "projected_min_visible", "projected_min_height", "projected_min_unoccluded",
 )
 
 

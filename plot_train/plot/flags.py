@@ -53,6 +53,10 @@ class BoxFlag(StrEnum):
     """No candidate reference frame had lifted points: the track has no fused cloud."""
     PARTIAL_REGISTRATION = "partial_registration"
     """Some frames of the track's span could not be registered to its reference frame."""
+    PROJECTED = "projected"
+    """The fused object placed in a frame where it has no fitted box (``boxes.project_fused``,
+    :mod:`plot_train.plot.projection`): a static object moved by the camera motion, a moving one
+    interpolated between two of its boxes; scored like a recovered box."""
 
     @staticmethod
     def uses_size_prior(flags: Iterable[str]) -> bool:

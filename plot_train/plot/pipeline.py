@@ -252,7 +252,7 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
         assign_yaws(records, cm.cam_to_ref, config.motion, out.stats)
     with clock("boxes"):
         add_track_boxes(out, records, wp.instances, K, (window.frames[0].width, window.frames[0].height), config,
-                        return_clouds=return_clouds)
+                        return_clouds=return_clouds, cam_ok=cm.ok, depths=wp.depths)
     out.stats.update(clock.stats())
     out.stats["seconds_geometry"] = float(sum(clock.seconds.values()))
     return out
@@ -432,13 +432,19 @@ AUTO_LSHAPE_MIN_ON_SIDES = 0.5
 
 # ---------------------------------------------------------------------------------- boxes
 def add_track_boxes(out: WindowLabels, records: Sequence[TrackRecord], instances: Sequence[Instances],
-                    K: np.ndarray, image_wh: tuple[int, int], config: PlotConfig, *, return_clouds: bool) -> None:
+                    K: np.ndarray, image_wh: tuple[int, int], config: PlotConfig, *, return_clouds: bool,
+                    cam_ok: np.ndarray | None = None, depths: np.ndarray | None = None) -> None:
     """Fit and append every record's boxes to ``out`` (frames of size ``image_wh`` = (width, height) px),
-    with its TrackSummary and, with ``return_clouds``, its cloud."""
+    with its TrackSummary and, with ``return_clouds``, its cloud. With ``boxes.project_fused``, also the
+    fused object placed in the other frames (:mod:`plot_train.plot.projection`): ``cam_ok`` (T,) which
+    frames' camera motion is registered (None: all), ``depths`` (T, H, W) metres for the occlusion test
+    (None: no test)."""
     clouds_out: dict[int, tuple[int, np.ndarray]] | None = {} if return_clouds else None
+    T = len(out.frame_ids)
+    seen = _ProjectionInputs(np.ones(T, bool) if cam_ok is None else np.asarray(cam_ok, bool), depths)
     for rec in records:
         tr = rec.track
-        if _add_boxes_of(out, rec, instances, K, image_wh, config) == 0:
+        if _add_boxes_of(out, rec, instances, K, image_wh, config, seen) == 0:
             out.log.append(f"track {tr.track_id} ({tr.cls}): no box in view in any frame")
             continue
         out.tracks.append(TrackSummary(tr.track_id, tr.cls, tr.score, bool(rec.moving), float(rec.displacement),
@@ -449,9 +455,19 @@ def add_track_boxes(out: WindowLabels, records: Sequence[TrackRecord], instances
     out.clouds = clouds_out
 
 
+@dataclass
+class _ProjectionInputs:
+    """What placing the fused object in other frames needs of the window: registered camera frames
+    (T,) and the depth maps (T, H, W) metres, or None."""
+
+    cam_ok: np.ndarray
+    depths: np.ndarray | None
+
+
 def _add_boxes_of(out: WindowLabels, rec: TrackRecord, instances: Sequence[Instances], K: np.ndarray,
-                  image_wh: tuple[int, int], config: PlotConfig) -> int:
-    """Append one record's boxes in view to ``out``; returns how many."""
+                  image_wh: tuple[int, int], config: PlotConfig, projection: _ProjectionInputs | None = None) -> int:
+    """Append one record's boxes in view to ``out`` (and, with ``boxes.project_fused`` and
+    ``projection``, the placed ones of :func:`_add_projected`); returns how many."""
     tr = rec.track
     boxes = fit_track_boxes(rec.clouds, rec.yaws, tr.cls, config.boxes, pad_px=config.fusion.mask_erode,
                             fy=float(K[1, 1]))
@@ -473,7 +489,35 @@ def _add_boxes_of(out: WindowLabels, rec: TrackRecord, instances: Sequence[Insta
             fl.append(BoxFlag.mask(src[tr.observations[t]]))
         out.add_box(t, obj, tr.track_id, MotionState.of(rec.moving), sorted(set(fl)))
         n_objs += 1
+    if config.boxes.project_fused and projection is not None and boxes:
+        n_objs += _add_projected(out, rec, boxes, K, image_wh, config, projection)
     return n_objs
+
+
+def _add_projected(out: WindowLabels, rec: TrackRecord, boxes: dict, K: np.ndarray, image_wh: tuple[int, int],
+                   config: PlotConfig, projection: _ProjectionInputs) -> int:
+    """Append the record's fused object placed in the frames without a box (plot/projection.py), where
+    it can be labeled; flagged ``projected``, scored like a recovered box. Returns how many."""
+    from plot_train.plot import projection as P
+
+    bc = config.boxes
+    clouds = {t: rec.clouds[t] for t in boxes}
+    place = P.place_moving if rec.moving else P.place_static
+    n = 0
+    for t, placed in sorted(place(boxes, clouds, out.cam_to_ref, projection.cam_ok).items()):
+        if not P.labelable(placed.box, K, image_wh, bc.projected_min_visible, bc.projected_min_height):
+            continue
+        seen = 1.0 if projection.depths is None else P.seen_share(placed.cloud, projection.depths[t], K)
+        if seen < bc.projected_min_unoccluded:
+            continue
+        obj = to_kitti(placed.box, rec.track.cls, rec.track.score * bc.recovered_score_factor, K, *image_wh)
+        if obj is None:
+            continue
+        obj.occluded = P.occlusion_level(seen)
+        flags = sorted(set(list(rec.fused.flags) + [BoxFlag.PROJECTED]))
+        out.add_box(t, obj, rec.track.track_id, MotionState.of(rec.moving), flags)
+        n += 1
+    return n
 
 
 # ---------------------------------------------------------------------------------- baseline
