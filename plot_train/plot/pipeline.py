@@ -514,7 +514,8 @@ def _add_projected(out: WindowLabels, rec: TrackRecord, boxes: dict, K: np.ndarr
         if obj is None:
             continue
         obj.occluded = P.occlusion_level(seen)
-        flags = sorted(set(list(rec.fused.flags) + [BoxFlag.PROJECTED]))
+        # the source box's flags (a size prior there is one here) and the track's, and where it came from
+        flags = sorted(set(list(boxes[placed.source].flags) + list(rec.fused.flags) + [BoxFlag.PROJECTED]))
         out.add_box(t, obj, rec.track.track_id, MotionState.of(rec.moving), flags)
         n += 1
     return n
