@@ -232,11 +232,14 @@ class BoxConfig:
     projected_min_visible: float = 0.5  # share of the projected 2D box's area inside the image
     projected_min_height: float = 25.0  # px, the clipped 2D box (KITTI's smallest evaluated height)
     projected_min_unoccluded: float = 0.3  # share of the cloud's points not hidden by nearer depth
+    projected_max_drift: float = 0.5  # m: a static object is placed while drift rate x frames stays under it
 
     def __post_init__(self) -> None:
         _check_unit_interval(self, "projected_min_visible", "projected_min_unoccluded")
         if not self.projected_min_height >= 0:
             _bad(self, "projected_min_height", "must be >= 0 px")
+        if not self.projected_max_drift >= 0:
+            _bad(self, "projected_max_drift", "must be >= 0 m")
         priors = {str(k): tuple(float(x) for x in v) for k, v in dict(self.size_priors).items()}
         object.__setattr__(self, "size_priors", priors)
         if not 0 <= self.extent_low < self.extent_high <= 100:
@@ -274,6 +277,7 @@ FLAT_ORDER = (
     "extent_low", "extent_high", "height_low", "height_high", "min_box_points", "size_prior_fallback",
     "complete_flat_axes", "flat_axis_fraction", "size_priors",
     "project_fused", "projected_min_visible", "projected_min_height", "projected_min_unoccluded",
+    "projected_max_drift",
 )
 
 

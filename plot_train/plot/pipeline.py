@@ -502,9 +502,13 @@ def _add_projected(out: WindowLabels, rec: TrackRecord, boxes: dict, K: np.ndarr
 
     bc = config.boxes
     clouds = {t: rec.clouds[t] for t in boxes}
-    place = P.place_moving if rec.moving else P.place_static
+    if rec.moving:
+        placed_boxes = P.place_moving(boxes, clouds, out.cam_to_ref, projection.cam_ok)
+    else:  # trusted as far as its observed drift (m / frame over its boxed span) allows
+        drift = float(rec.displacement) / max(1, max(boxes) - min(boxes))
+        placed_boxes = P.place_static(boxes, clouds, out.cam_to_ref, projection.cam_ok, drift, bc.projected_max_drift)
     n = 0
-    for t, placed in sorted(place(boxes, clouds, out.cam_to_ref, projection.cam_ok).items()):
+    for t, placed in sorted(placed_boxes.items()):
         if not P.labelable(placed.box, K, image_wh, bc.projected_min_visible, bc.projected_min_height):
             continue
         seen = 1.0 if projection.depths is None else P.seen_share(placed.cloud, projection.depths[t], K)

@@ -8,7 +8,11 @@ placed by a rigid motion of a box already fitted (frame s), where that motion is
 - static object: the camera motion alone, ``inv(cam_to_ref[t]) @ cam_to_ref[s]`` with s the
   nearest boxed frame (the shortest chain of camera motion), for every frame whose camera motion
   was registered (``CameraMotion.ok``). A static object does not move, so this is exact up to the
-  camera motion's own error, in every frame of the window;
+  camera motion's own error. But "static" is PLOT's 2 m rule over the observed span: a pedestrian
+  or a creeping car under it still moves, so the placement is trusted only as far as the object's
+  own observed drift allows: frame t is placed only while drift rate x |t - s| <= ``max_drift``
+  (``boxes.projected_max_drift``), the rate being its world displacement over its boxed span
+  (m / frame). A parked car (drift = depth noise) reaches the whole window, a walker a few frames;
 - moving object: its own motion, known only where it was observed: frames strictly between two
   boxed frames (gaps in the span) take the world pose interpolated between them (centre linearly,
   yaw along the shorter arc, by frame index). Nothing before its first or after its last boxed
@@ -64,9 +68,10 @@ def _box_at(box: FrameBox, centre: np.ndarray, ry: float) -> FrameBox:
 
 
 def place_static(boxes: dict[int, FrameBox], clouds: dict[int, np.ndarray], cam_to_ref: np.ndarray,
-                 cam_ok: np.ndarray) -> dict[int, PlacedBox]:
+                 cam_ok: np.ndarray, drift_per_frame: float = 0.0, max_drift: float = np.inf) -> dict[int, PlacedBox]:
     """Boxes of a static object in every frame without one whose camera motion is registered, each
-    moved from the nearest boxed frame s (also registered) by the camera motion s -> t."""
+    moved from the nearest boxed frame s (also registered) by the camera motion s -> t, while
+    ``drift_per_frame`` (m / frame, the object's observed drift) x |t - s| <= ``max_drift`` (m)."""
     src = [s for s in boxes if cam_ok[s]]
     out: dict[int, PlacedBox] = {}
     if not src:
@@ -75,6 +80,8 @@ def place_static(boxes: dict[int, FrameBox], clouds: dict[int, np.ndarray], cam_
         if t in boxes or not cam_ok[t]:
             continue
         s = min(src, key=lambda k: (abs(k - t), k))
+        if drift_per_frame * abs(t - s) > max_drift:
+            continue
         M = G.invert(cam_to_ref[t]) @ cam_to_ref[s]
         b = boxes[s]
         centre = G.transform(M, (b.location - np.array([0.0, b.dims[0] / 2, 0.0]))[None])[0]

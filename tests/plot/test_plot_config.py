@@ -44,7 +44,7 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     "size_priors": {"Car": [1.52, 1.63, 3.88], "Pedestrian": [1.76, 0.66, 0.84], "Cyclist": [1.74, 0.6, 1.76]},
     # added since, at the end (issue 14: boxes where the fused object projects, plot/projection.py)
     "project_fused": True, "projected_min_visible": 0.5, "projected_min_height": 25.0,
-    "projected_min_unoccluded": 0.3,
+    "projected_min_unoccluded": 0.3, "projected_max_drift": 0.5,
 }
 
 

@@ -10,7 +10,8 @@ Against the ray-cast fake world's exact boxes (tests/plot/plot_fakeworld.py, 832
   projected boxes' ``truncated`` field matches the truth's (1 - clipped / full area of the projected
   corners, TRUNC_TOL), and no box is written once less than half of its 2D box is in the image;
 - a moving car's boxes between two boxed frames interpolate its true constant-velocity motion
-  exactly; none are invented before its first or after its last box (no extrapolation);
+  exactly; none are invented before its first or after its last box (no extrapolation); a static
+  object is placed only as far as its observed drift allows (``boxes.projected_max_drift``);
 - the labelable / depth-occlusion rules on hand-made cases.
 """
 
@@ -153,6 +154,10 @@ def test_moving_object_is_interpolated_between_its_boxes_never_extrapolated():
     assert sorted(static) == [0, 1, 3, 5, 7, 8]
     np.testing.assert_allclose(static[0].box.location, in_cam[2] + [0.0, 0.0, 2.0], atol=1e-9)  # from frame 2
     np.testing.assert_allclose(static[8].box.location, in_cam[6] - [0.0, 0.0, 2.0], atol=1e-9)  # from frame 6
+    # a "static" object seen drifting 0.2 m / frame is placed only 2 frames out (0.4 <= 0.5 m), not 3 (0.6 m)
+    near = place_static(boxes, clouds, cam, np.ones(T, bool), drift_per_frame=0.2, max_drift=0.5)
+    assert sorted(near) == [0, 1, 3, 4, 5, 7, 8]
+    assert sorted(place_static({2: boxes[2]}, {2: clouds[2]}, cam, np.ones(T, bool), 0.2, 0.5)) == [0, 1, 3, 4]
 
 
 def test_labelable_and_occlusion_rules():
