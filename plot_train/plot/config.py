@@ -38,6 +38,7 @@ from typing import Any
 
 OUTLIER_FILTERS = ("statistical", "radius", "dbscan", "none")
 STATIC_YAW_METHODS = ("pca", "lshape", "auto")
+COMPLETION_RULES = ("fraction", "one_sided")
 
 
 def _flat(default: Any, name: str) -> Any:
@@ -221,11 +222,30 @@ class BoxConfig:
     size_prior_fallback: bool = True
     complete_flat_axes: bool = True  # an axis seen under this fraction of the prior (one face only) takes
     flat_axis_fraction: float = 0.6  # the prior's extent, the box growing away from the camera (flagged)
-    # (h, w, l) m, KITTI class means; used only for too-sparse clouds and flat axes
+    # (h, w, l) m, KITTI class means; used only for too-sparse clouds and incomplete axes
     size_priors: dict[str, tuple[float, float, float]] = field(default_factory=_kitti_size_priors)
     recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
+    # Placement from partial clouds (issue 14, docs/bench/real_labels.md; boxes.py's docstring):
+    # the faces that look at the camera stay on their points, the unseen extent lies behind them
+    anchor_visible_faces: bool = True
+    # when complete_flat_axes completes an axis: "fraction" (under flat_axis_fraction of the prior) or
+    # "one_sided" (shorter than the prior and only its near face ever in view)
+    completion: str = "one_sided"
+    # the bottom goes down to the frame's road plane (plot/ground.py) when the lowest points are above it
+    ground_bottom: bool = True
+    ground_max_gap: float = 0.5  # m; a higher bottom is left alone (the plane is not this object's road)
+    ground_radius: float = 5.0  # m; the road must be seen this near the box (x-z) ...
+    ground_min_support: int = 20  # ... by at least this many of the plane's inlier points
+    ground_inlier: float = 0.1  # m; RANSAC inlier distance of the road plane
+    ground_max_tilt: float = 10.0  # deg; the road's normal is within this of the camera's up axis
 
     def __post_init__(self) -> None:
+        if self.completion not in COMPLETION_RULES:
+            _bad(self, "completion", f"must be one of {COMPLETION_RULES}")
+        _check_positive(self, "ground_max_gap", "ground_radius", "ground_inlier")
+        _check_at_least_one(self, "ground_min_support")
+        if not 0 < float(self.ground_max_tilt) < 90:
+            _bad(self, "ground_max_tilt", "must lie in (0, 90) degrees")
         priors = {str(k): tuple(float(x) for x in v) for k, v in dict(self.size_priors).items()}
         object.__setattr__(self, "size_priors", priors)
         if not 0 <= self.extent_low < self.extent_high <= 100:
@@ -262,6 +282,8 @@ FLAT_ORDER = (
     "radius_min_points", "dbscan_eps", "dbscan_min_points", "recovered_score_factor",
     "extent_low", "extent_high", "height_low", "height_high", "min_box_points", "size_prior_fallback",
     "complete_flat_axes", "flat_axis_fraction", "size_priors",
+    "anchor_visible_faces", "completion", "ground_bottom", "ground_max_gap", "ground_radius", "ground_min_support",
+    "ground_inlier", "ground_max_tilt",
 )
 
 

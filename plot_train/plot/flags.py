@@ -38,8 +38,12 @@ class BoxFlag(StrEnum):
     """Too few points to fit (under ``boxes.min_box_points`` in every frame): the class's prior size
     around the points' median."""
     SIZE_PRIOR_AXIS = "size_prior_axis"
-    """The track's cloud is flat along w or l (one face seen, under ``boxes.flat_axis_fraction`` of
-    the prior): that axis took the prior's extent, the box growing away from the camera."""
+    """The track's cloud is incomplete along w or l (``boxes.completion``: one face seen, or under
+    ``boxes.flat_axis_fraction`` of the prior): that axis took the prior's extent, the box growing
+    away from the camera."""
+    GROUND = "ground"
+    """The box's bottom was lowered onto the frame's road plane (``boxes.ground_bottom``): the cloud's
+    lowest points were above it (a 2D box that cuts the wheels); the height grew by as much."""
     FEW_POINTS = "few_points"
     """This frame's cloud has fewer than ``boxes.min_box_points`` points (the size is the track's)."""
     RECOVERED = "recovered"

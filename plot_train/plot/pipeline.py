@@ -38,6 +38,7 @@ from plot_train.plot.camera_motion import CameraMotion, estimate_camera_motion
 from plot_train.plot.config import CameraConfig, FusionConfig, MotionConfig, PlotConfig
 from plot_train.plot.flags import BoxFlag, MotionState
 from plot_train.plot.fusion import FusedObject, fuse_object, lift_mask, remove_outliers
+from plot_train.plot.ground import GroundPlane, frame_ground_planes
 from plot_train.plot.grounding import Grounding, ground_window
 from plot_train.plot.memory import ObjectTrack, detection_centres, run_memory
 from plot_train.plot.motion import (
@@ -251,8 +252,10 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
     with clock("motion"):
         assign_yaws(records, cm.cam_to_ref, config.motion, out.stats)
     with clock("boxes"):
+        ground = frame_ground_planes(wp.depths, wp.instances, K, config.boxes, config.seed) \
+            if config.boxes.ground_bottom else None
         add_track_boxes(out, records, wp.instances, K, (window.frames[0].width, window.frames[0].height), config,
-                        return_clouds=return_clouds)
+                        return_clouds=return_clouds, ground=ground)
     out.stats.update(clock.stats())
     out.stats["seconds_geometry"] = float(sum(clock.seconds.values()))
     return out
@@ -432,13 +435,15 @@ AUTO_LSHAPE_MIN_ON_SIDES = 0.5
 
 # ---------------------------------------------------------------------------------- boxes
 def add_track_boxes(out: WindowLabels, records: Sequence[TrackRecord], instances: Sequence[Instances],
-                    K: np.ndarray, image_wh: tuple[int, int], config: PlotConfig, *, return_clouds: bool) -> None:
+                    K: np.ndarray, image_wh: tuple[int, int], config: PlotConfig, *, return_clouds: bool,
+                    ground: dict[int, GroundPlane] | None) -> None:
     """Fit and append every record's boxes to ``out`` (frames of size ``image_wh`` = (width, height) px),
-    with its TrackSummary and, with ``return_clouds``, its cloud."""
+    with its TrackSummary and, with ``return_clouds``, its cloud; ``ground``: the frames' road planes
+    (``boxes.ground_bottom``) or None."""
     clouds_out: dict[int, tuple[int, np.ndarray]] | None = {} if return_clouds else None
     for rec in records:
         tr = rec.track
-        if _add_boxes_of(out, rec, instances, K, image_wh, config) == 0:
+        if _add_boxes_of(out, rec, instances, K, image_wh, config, ground) == 0:
             out.log.append(f"track {tr.track_id} ({tr.cls}): no box in view in any frame")
             continue
         out.tracks.append(TrackSummary(tr.track_id, tr.cls, tr.score, bool(rec.moving), float(rec.displacement),
@@ -450,11 +455,11 @@ def add_track_boxes(out: WindowLabels, records: Sequence[TrackRecord], instances
 
 
 def _add_boxes_of(out: WindowLabels, rec: TrackRecord, instances: Sequence[Instances], K: np.ndarray,
-                  image_wh: tuple[int, int], config: PlotConfig) -> int:
+                  image_wh: tuple[int, int], config: PlotConfig, ground: dict[int, GroundPlane] | None) -> int:
     """Append one record's boxes in view to ``out``; returns how many."""
     tr = rec.track
     boxes = fit_track_boxes(rec.clouds, rec.yaws, tr.cls, config.boxes, pad_px=config.fusion.mask_erode,
-                            fy=float(K[1, 1]))
+                            fy=float(K[1, 1]), ground=ground)
     n_objs = 0
     for t, b in sorted(boxes.items()):
         observed = t in tr.observations
@@ -498,6 +503,8 @@ def single_frame_baseline(frame: Frame, perception: Perception, config: PlotConf
         return out
     rng = np.random.default_rng(config.seed)
     ego = ego_heading(np.eye(4)[None])
+    ground = frame_ground_planes(depth[None], [inst], K, config.boxes, config.seed) \
+        if config.boxes.ground_bottom else None
     for k in range(len(inst)):
         pts = remove_outliers(_lift(inst.masks[k], depth, K, config.fusion, rng), config.outliers)
         if len(pts) == 0:
@@ -508,7 +515,7 @@ def single_frame_baseline(frame: Frame, perception: Perception, config: PlotConf
             ry = resolve_flip(ry, ego)
         cls = inst.classes[k]
         boxes = fit_track_boxes({0: pts}, {0: ry}, cls, config.boxes, pad_px=config.fusion.mask_erode,
-                                fy=float(K[1, 1]))
+                                fy=float(K[1, 1]), ground=ground)
         if 0 not in boxes:
             continue
         obj = to_kitti(boxes[0], cls, float(inst.scores[k]), K, w, h)

@@ -42,6 +42,9 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     "height_low": 1.0, "height_high": 99.0, "min_box_points": 10, "size_prior_fallback": True,
     "complete_flat_axes": True, "flat_axis_fraction": 0.6,
     "size_priors": {"Car": [1.52, 1.63, 3.88], "Pedestrian": [1.76, 0.66, 0.84], "Cyclist": [1.74, 0.6, 1.76]},
+    # placement from partial clouds (issue 14), appended after the sections
+    "anchor_visible_faces": True, "completion": "one_sided", "ground_bottom": True, "ground_max_gap": 0.5,
+    "ground_radius": 5.0, "ground_min_support": 20, "ground_inlier": 0.1, "ground_max_tilt": 10.0,
 }
 
 
