@@ -220,8 +220,11 @@ class BoxConfig:
     height_high: float = 99.0  # percentile, height (bottom = the cloud's lowest points)
     min_box_points: int = 10  # fewer points -> prior fallback (flagged) or no box
     size_prior_fallback: bool = True
-    complete_flat_axes: bool = True  # an axis seen under this fraction of the prior (one face only) takes
-    flat_axis_fraction: float = 0.6  # the prior's extent, the box growing away from the camera (flagged)
+    # an incomplete w / l axis (see ``completion``) takes the prior's extent, the box growing away from the
+    # camera (flagged size_prior_axis); ``flat_axis_fraction`` is the share of the prior under which an
+    # axis is incomplete for completion "fraction" (the rule before issue 14)
+    complete_flat_axes: bool = True
+    flat_axis_fraction: float = 0.6
     # (h, w, l) m, KITTI class means; used only for too-sparse clouds and incomplete axes
     size_priors: dict[str, tuple[float, float, float]] = field(default_factory=_kitti_size_priors)
     recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
