@@ -38,6 +38,7 @@ from typing import Any
 
 OUTLIER_FILTERS = ("statistical", "radius", "dbscan", "none")
 STATIC_YAW_METHODS = ("pca", "lshape", "auto")
+COMPLETION_RULES = ("fraction", "one_sided")
 
 
 def _flat(default: Any, name: str) -> Any:
@@ -219,9 +220,12 @@ class BoxConfig:
     height_high: float = 99.0  # percentile, height (bottom = the cloud's lowest points)
     min_box_points: int = 10  # fewer points -> prior fallback (flagged) or no box
     size_prior_fallback: bool = True
-    complete_flat_axes: bool = True  # an axis seen under this fraction of the prior (one face only) takes
-    flat_axis_fraction: float = 0.6  # the prior's extent, the box growing away from the camera (flagged)
-    # (h, w, l) m, KITTI class means; used only for too-sparse clouds and flat axes
+    # an incomplete w / l axis (see ``completion``) takes the prior's extent, the box growing away from the
+    # camera (flagged size_prior_axis); ``flat_axis_fraction`` is the share of the prior under which an
+    # axis is incomplete for completion "fraction" (the rule before issue 14)
+    complete_flat_axes: bool = True
+    flat_axis_fraction: float = 0.6
+    # (h, w, l) m, KITTI class means; used only for too-sparse clouds and incomplete axes
     size_priors: dict[str, tuple[float, float, float]] = field(default_factory=_kitti_size_priors)
     recovered_score_factor: float = 0.8  # score of a box in a frame where the detector missed it
     # the fused object placed in the window's frames where it has no box (plot/projection.py): static
@@ -234,12 +238,32 @@ class BoxConfig:
     projected_min_unoccluded: float = 0.3  # share of the cloud's points not hidden by nearer depth
     projected_max_drift: float = 0.5  # m: a static object is placed while drift rate x frames stays under it
 
+    # Placement from partial clouds (issue 14, docs/bench/real_labels.md; boxes.py's docstring):
+    # the faces that look at the camera stay on their points, the unseen extent lies behind them
+    anchor_visible_faces: bool = True
+    # when complete_flat_axes completes an axis: "fraction" (under flat_axis_fraction of the prior) or
+    # "one_sided" (shorter than the prior and only its near face ever in view)
+    completion: str = "one_sided"
+    # the bottom goes down to the frame's road plane (plot/ground.py) when the lowest points are above it
+    ground_bottom: bool = True
+    ground_max_gap: float = 0.5  # m; a higher bottom is left alone (the plane is not this object's road)
+    ground_radius: float = 5.0  # m; the road must be seen this near the box (x-z) ...
+    ground_min_support: int = 20  # ... by at least this many of the plane's inlier points
+    ground_inlier: float = 0.1  # m; RANSAC inlier distance of the road plane
+    ground_max_tilt: float = 10.0  # deg; the road's normal is within this of the camera's up axis
+
     def __post_init__(self) -> None:
         _check_unit_interval(self, "projected_min_visible", "projected_min_unoccluded")
         if not self.projected_min_height >= 0:
             _bad(self, "projected_min_height", "must be >= 0 px")
         if not self.projected_max_drift >= 0:
             _bad(self, "projected_max_drift", "must be >= 0 m")
+        if self.completion not in COMPLETION_RULES:
+            _bad(self, "completion", f"must be one of {COMPLETION_RULES}")
+        _check_positive(self, "ground_max_gap", "ground_radius", "ground_inlier")
+        _check_at_least_one(self, "ground_min_support")
+        if not 0 < float(self.ground_max_tilt) < 90:
+            _bad(self, "ground_max_tilt", "must lie in (0, 90) degrees")
         priors = {str(k): tuple(float(x) for x in v) for k, v in dict(self.size_priors).items()}
         object.__setattr__(self, "size_priors", priors)
         if not 0 <= self.extent_low < self.extent_high <= 100:
@@ -278,6 +302,8 @@ FLAT_ORDER = (
     "complete_flat_axes", "flat_axis_fraction", "size_priors",
     "project_fused", "projected_min_visible", "projected_min_height", "projected_min_unoccluded",
     "projected_max_drift",
+    "anchor_visible_faces", "completion", "ground_bottom", "ground_max_gap", "ground_radius", "ground_min_support",
+    "ground_inlier", "ground_max_tilt",
 )
 
 

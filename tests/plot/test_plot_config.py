@@ -45,6 +45,9 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     # added since, at the end (issue 14: boxes where the fused object projects, plot/projection.py)
     "project_fused": True, "projected_min_visible": 0.5, "projected_min_height": 25.0,
     "projected_min_unoccluded": 0.3, "projected_max_drift": 0.5,
+    # placement from partial clouds (issue 14), appended after the sections
+    "anchor_visible_faces": True, "completion": "one_sided", "ground_bottom": True, "ground_max_gap": 0.5,
+    "ground_radius": 5.0, "ground_min_support": 20, "ground_inlier": 0.1, "ground_max_tilt": 10.0,
 }
 
 
