@@ -116,6 +116,53 @@ def fill_sparse_depth(depth: np.ndarray, max_px: float = 4.0) -> np.ndarray:
 
 
 
+def interpolate_sparse_depth(depth: np.ndarray, max_edge_px: float = 12.0, max_depth_ratio: float = 1.25,
+                             fallback_px: float = 4.0) -> np.ndarray:
+    """Sparse depth (H, W) metres (projected LiDAR, 0 = none) -> depth interpolated over the returns'
+    triangles; for sampling depth at sub-pixel track positions (object clouds keep the real returns).
+
+    The returns are triangulated in the image (scipy ``Delaunay``; a 0.01 px seeded jitter breaks the
+    pixel lattice's cocircular ties, on which Qhull is several times slower). Inside a triangle the
+    *inverse* depth is interpolated linearly: 1/z is linear in (u, v) on any plane, so a planar patch
+    (the road between two LiDAR rings) gets its exact depth where nearest-return filling steps from
+    ring to ring. A triangle bridges an object edge when it is long or spans two surfaces, so one is
+    used only if its longest edge is <= ``max_edge_px`` and its vertices' max / min depth is <=
+    ``max_depth_ratio``. Pixels in no usable triangle take the nearest return within ``fallback_px``
+    (:func:`fill_sparse_depth`); the returns keep their own depth.
+    """
+    from scipy.spatial import Delaunay, QhullError
+
+    valid = depth > 0
+    base = fill_sparse_depth(depth, fallback_px)
+    if valid.sum() < 3 or valid.all():
+        return base
+    v, u = np.nonzero(valid)
+    uv = np.column_stack([u, v]).astype(np.float64)
+    uv += np.random.default_rng(0).uniform(-0.01, 0.01, uv.shape)
+    try:
+        tri = Delaunay(uv)
+    except QhullError:  # all returns collinear: no triangle
+        return base
+    corners = uv[tri.simplices]  # (m, 3, 2)
+    inv = 1.0 / depth[v, u].astype(np.float64)[tri.simplices]  # (m, 3)
+    edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(1)
+    usable = (edge <= max_edge_px) & (inv.max(1) <= max_depth_ratio * inv.min(1))
+    h, w = depth.shape
+    gy, gx = np.nonzero(~valid[v.min():v.max() + 1])
+    gy = gy + v.min()
+    q = np.column_stack([gx, gy]).astype(np.float64)
+    s = tri.find_simplex(q)
+    inside = s >= 0
+    inside[inside] = usable[s[inside]]
+    k = s[inside]
+    X = tri.transform[k]  # barycentric: b = T (q - r)
+    b2 = np.einsum("nij,nj->ni", X[:, :2], q[inside] - X[:, 2])
+    bary = np.column_stack([b2, 1.0 - b2.sum(1)])
+    out = base.copy()
+    out[gy[inside], gx[inside]] = (1.0 / np.einsum("ni,ni->n", bary, inv[k])).astype(out.dtype)
+    return out
+
+
 def backproject(xy: np.ndarray, z: np.ndarray, K: np.ndarray) -> np.ndarray:
     """Pixels (N,2) (x=u, y=v) with depth z (N,) metres -> camera points (N,3)."""
     return _backproject(xy, z, K)

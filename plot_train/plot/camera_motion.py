@@ -18,10 +18,12 @@ RANSAC keeps moving objects that no detector masked from bending the ego-motion.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from plot_train.geometry.registration import umeyama
 from plot_train.plot import _geom as G
 from plot_train.plot.config import CameraConfig
 
@@ -55,14 +57,17 @@ def lift_tracks(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarr
 
 
 def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarray,
-                           camera: CameraConfig, *, with_scale: bool, seed: int) -> CameraMotion:
+                           camera: CameraConfig, *, with_scale: bool, seed: int,
+                           sparse: bool = False) -> CameraMotion:
     """Eq. 4 for every frame against frame 0.
 
     Args:
         xy: (T, N, 2) background track pixels (x, y); vis: (T, N) bool.
         depths: (T, H, W) metric depth, 0 invalid. K: (3,3).
-        camera: the section of Eq. 4 (visibility and depth masks, RANSAC, direct vs chained).
+        camera: the section of Eq. 4 (visibility and depth masks, weights, the ground test, RANSAC,
+            direct vs chained; module docstring).
         with_scale: Sim(3) instead of SE(3). seed: RANSAC's (per pair, derived from it).
+        sparse: the depth is sparse metric depth (projected LiDAR): ``camera.depth_noise="auto"`` reads it.
     Returns a CameraMotion; never raises on degenerate input (poses stay identity, ok False).
     """
     T = int(vis.shape[0])
@@ -76,26 +81,24 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
     if T <= 1:
         return CameraMotion(poses, ok, n_pts, rmse, method, log)
     pts, z = lift_tracks(xy, vis, depths, K)
-    valid = (z > 0) & (z <= camera.background_max_depth)
-    eligible = vis.mean(0) >= camera.visibility_threshold
-    if eligible.sum() < camera.min_common:
-        log.append(f"camera motion: only {int(eligible.sum())} background tracks visible in >= "
-                   f"{camera.visibility_threshold:.0%} of the window; visibility threshold dropped")
-        eligible = np.ones_like(eligible)
-    valid &= eligible[None]
+    valid = _usable_tracks(vis, z, camera, log)
+    ground = ground_tracks(pts, valid, camera, seed=seed, log=log) if camera.static_ground else None
     n_pts[0] = int(valid[0].sum())
+    absolute = camera.depth_noise == "absolute" or (camera.depth_noise == "auto" and sparse)
+    threshold = camera.ransac_threshold_absolute if absolute else camera.ransac_threshold
 
     def register(a: int, b: int):
-        common = valid[a] & valid[b]
+        common = valid[a] & valid[b]  # V and M of Eq. 4: visible with usable depth in both frames
         if common.sum() < 3:
             return None, int(common.sum())
         src, dst = pts[a][common], pts[b][common]
-        # monocular depth noise grows with depth: weight the fit by 1 / z (a compromise: 1 / z^2, the
-        # inverse variance, lets a few near points, e.g. an undetected moving car, dominate)
-        w = 1.0 / np.maximum(np.minimum(src[:, 2], dst[:, 2]), 1.0)
-        reg = _adaptive_ransac(src, dst, w, with_scale=with_scale, threshold=camera.ransac_threshold,
-                               iterations=camera.ransac_iterations, seed=seed + 7919 * a + b)
-        return reg, int(common.sum())
+        w = np.ones(len(src)) if absolute else _inverse_depth_weights(src, dst)
+        kw = dict(with_scale=with_scale, threshold=threshold, iterations=camera.ransac_iterations,
+                  seed=seed + 7919 * a + b)
+        g = None if ground is None else ground[common]
+        if g is not None and g.sum() >= GROUND_MIN_TRACKS:
+            return _ground_ransac(src, dst, w, g, **kw), int(common.sum())
+        return _adaptive_ransac(src, dst, w, **kw), int(common.sum())
 
     for t in range(1, T):
         n_direct = int((valid[t] & valid[0]).sum())
@@ -120,6 +123,85 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
             n_pts[t] = int(reg.inliers.sum()) if reg.inliers is not None else n_direct
             rmse[t] = float(reg.rmse)
     return CameraMotion(poses, ok, n_pts, rmse, method, log)
+
+
+# a pair registers on its ground tracks (``camera.static_ground``) when it shares at least this many
+GROUND_MIN_TRACKS = 8
+
+
+def _usable_tracks(vis: np.ndarray, z: np.ndarray, camera: CameraConfig, log: list[str]) -> np.ndarray:
+    """(T, N) bool: track i counts in frame t (the M of Eq. 4, and the window rule of
+    ``camera.track_visibility``: "window" keeps tracks visible in >= ``visibility_threshold`` of the
+    frames; "pair" keeps every track, the pair's mutual visibility V being the only test)."""
+    valid = (z > 0) & (z <= camera.background_max_depth)
+    if camera.track_visibility == "pair":
+        return valid
+    eligible = vis.mean(0) >= camera.visibility_threshold
+    if eligible.sum() < camera.min_common:
+        log.append(f"camera motion: only {int(eligible.sum())} background tracks visible in >= "
+                   f"{camera.visibility_threshold:.0%} of the window; visibility threshold dropped")
+        eligible = np.ones_like(eligible)
+    return valid & eligible[None]
+
+
+def _inverse_depth_weights(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """Weights 1 / z (z the nearer of the pair's depths, at least 1 m) for depth whose error grows with
+    depth (monocular); 1 / z^2, the inverse variance, lets a few near points, e.g. an undetected
+    moving car, dominate. Depth with an absolute error (LiDAR) gets uniform weights instead."""
+    return 1.0 / np.maximum(np.minimum(src[:, 2], dst[:, 2]), 1.0)
+
+
+def ground_tracks(pts: np.ndarray, valid: np.ndarray, camera: CameraConfig, *, seed: int,
+                  log: list[str]) -> np.ndarray | None:
+    """(N,) bool: tracks on the ground in every frame where they count (``valid`` (T, N)), each frame's
+    ground plane fitted to its own points (:func:`plot_train.geometry.plane.fit_ground_plane`, within
+    ``camera.ground_band`` m); None when fewer than GROUND_MIN_TRACKS are found (no ground test)."""
+    from plot_train.geometry.plane import fit_ground_plane
+
+    T, N = valid.shape
+    on = np.zeros(N, bool)
+    off = np.zeros(N, bool)
+    for t in range(T):
+        if valid[t].sum() < GROUND_MIN_TRACKS:
+            continue
+        plane = fit_ground_plane(pts[t][valid[t]], band=camera.ground_band, min_points=GROUND_MIN_TRACKS,
+                                 seed=seed + t)
+        if not plane.ok:
+            continue
+        near = np.zeros(N, bool)
+        near[valid[t]] = plane.inliers
+        on |= near
+        off |= valid[t] & ~near
+    ground = on & ~off
+    if ground.sum() < GROUND_MIN_TRACKS:
+        log.append(f"camera motion: {int(ground.sum())} ground tracks (< {GROUND_MIN_TRACKS}); no ground test")
+        return None
+    return ground
+
+
+def _ground_ransac(src, dst, w, ground, *, with_scale, threshold, iterations, seed):
+    """The static world is what the ground does: RANSAC on the ground tracks alone (a vehicle's points
+    lie above the road, so a queue of traffic cannot outvote the road), then one weighted refit on
+    every track within the adaptive threshold of that motion (the static points above the ground
+    join). None when the ground RANSAC fails."""
+    reg = _adaptive_ransac(src[ground], dst[ground], w[ground], with_scale=with_scale, threshold=threshold,
+                           iterations=iterations, seed=seed)
+    if reg is None:
+        return None
+    res = np.linalg.norm(reg.apply(src) - dst, axis=1)
+    th = float(np.clip(3.0 * np.median(res[ground]), threshold, 4.0 * threshold))
+    inl = res < th
+    fit = umeyama(src[inl], dst[inl], w[inl], with_scale=with_scale)
+    if not fit.ok:
+        return dataclasses.replace(reg, inliers=_expand(reg.inliers, ground))
+    return dataclasses.replace(fit, inliers=inl)
+
+
+def _expand(sub: np.ndarray | None, where: np.ndarray) -> np.ndarray:
+    out = np.zeros(len(where), bool)
+    if sub is not None:
+        out[where] = sub
+    return out
 
 
 def _adaptive_ransac(src, dst, w, *, with_scale, threshold, iterations, seed, widen=4.0, min_inliers=8):

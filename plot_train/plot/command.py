@@ -232,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
     tally.bar.close()
     t1 = time.perf_counter()
     for seq in sorted({t.sequence for t in mine if t.kind == "sequence"}):
-        assemble_sequence(store, seq, plan.tasks)
+        assemble_sequence(store, seq, plan.tasks, cfg.camera.link_rule)
     t_assemble = time.perf_counter() - t1
     tables = _print_summary(tally.summary, tally.reasons, engine_run.tables())
     rep.config = {

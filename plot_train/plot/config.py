@@ -38,6 +38,10 @@ from typing import Any
 
 OUTLIER_FILTERS = ("statistical", "radius", "dbscan", "none")
 STATIC_YAW_METHODS = ("pca", "lshape", "auto")
+TRACK_VISIBILITY = ("window", "pair")
+DEPTH_NOISE_MODELS = ("relative", "absolute", "auto")
+SPARSE_DEPTH_FILLS = ("nearest", "triangles")
+LINK_RULES = ("pair", "consistent")
 
 
 def _flat(default: Any, name: str) -> Any:
@@ -100,11 +104,39 @@ class CameraConfig:
     ransac_threshold: float = _flat(0.3, "camera_ransac_threshold")  # m
     ransac_iterations: int = _flat(200, "camera_ransac_iterations")
     min_common: int = _flat(30, "camera_min_common")  # tracks shared with the reference to register directly
+    # issue 14 (camera_motion.py's docstring says how each works; docs/bench/real_labels.md what each bought):
+    # "window": a track counts if visible in >= visibility_threshold of the window; "pair": the paper's
+    # V alone (visible, with usable depth, in both frames of the pair)
+    track_visibility: str = _flat("window", "camera_track_visibility")
+    # the depth's error model, which sets the fit's weights and RANSAC floor: "relative" (monocular, the
+    # error grows with depth: weights 1/z, ransac_threshold), "absolute" (LiDAR, centimetres at any range:
+    # uniform weights, ransac_threshold_absolute), "auto": absolute on sparse depth, relative on dense
+    depth_noise: str = _flat("relative", "camera_depth_noise")
+    ransac_threshold_absolute: float = _flat(0.1, "camera_ransac_threshold_absolute")  # m
+    static_ground: bool = _flat(False, "camera_static_ground")  # the motion is the ground tracks'
+    ground_band: float = _flat(0.15, "camera_ground_band")  # m; a ground track is this close to the plane
+    exclude_object_tracks: bool = _flat(False, "camera_exclude_object_tracks")  # in an object's region
+    # how track pixels get depth from sparse depth (projected LiDAR): "nearest" return within 4 px, or
+    # "triangles": inverse depth interpolated over the returns' Delaunay triangles no longer than
+    # triangle_max_edge px whose depths differ by under triangle_depth_ratio (nearest elsewhere)
+    sparse_depth: str = _flat("nearest", "camera_sparse_depth")
+    triangle_max_edge: float = _flat(12.0, "camera_triangle_max_edge")  # px
+    triangle_depth_ratio: float = _flat(1.25, "camera_triangle_depth_ratio")  # max / min depth of a triangle
+    # windows chained with their 2-frame link as registered ("pair") or with the one of (link, the step
+    # before, the step after) that agrees with the other two ("consistent", sequence.consistent_link)
+    link_rule: str = _flat("pair", "camera_link_rule")
 
     def __post_init__(self) -> None:
         _check_at_least_one(self, "ransac_iterations")
         _check_unit_interval(self, "visibility_threshold")
-        _check_positive(self, "background_max_depth", "ransac_threshold")
+        _check_positive(self, "background_max_depth", "ransac_threshold", "ransac_threshold_absolute", "ground_band",
+                        "triangle_max_edge")
+        for attr, known in (("track_visibility", TRACK_VISIBILITY), ("depth_noise", DEPTH_NOISE_MODELS),
+                            ("sparse_depth", SPARSE_DEPTH_FILLS), ("link_rule", LINK_RULES)):
+            if getattr(self, attr) not in known:
+                _bad(self, attr, f"expected one of {known}")
+        if not float(self.triangle_depth_ratio) >= 1.0:
+            _bad(self, "triangle_depth_ratio", "must be >= 1 (max over min depth)")
 
 
 @dataclass(frozen=True)
@@ -250,7 +282,10 @@ FLAT_ORDER = (
     "object_points", "object_mask_erode", "background_points", "background_query_every", "background_margin",
     "background_exclude_boxes", "hungarian_iou", "min_tracked_points",
     "visibility_threshold", "background_max_depth", "with_scale", "camera_ransac_threshold",
-    "camera_ransac_iterations", "camera_min_common",
+    "camera_ransac_iterations", "camera_min_common", "camera_track_visibility", "camera_depth_noise",
+    "camera_ransac_threshold_absolute",
+    "camera_static_ground", "camera_ground_band", "camera_exclude_object_tracks", "camera_sparse_depth",
+    "camera_triangle_max_edge", "camera_triangle_depth_ratio", "camera_link_rule",
     "object_ransac_threshold", "object_ransac_iterations", "object_yaw_only", "ego_relative_gate",
     "object_min_common", "moving_displacement", "yaw_smoothing_frames", "static_yaw", "resolve_static_flip",
     "static_shape_cue", "shape_cue_margin",

@@ -186,11 +186,21 @@ def run_perception(window: Window, perception: Perception, config: PlotConfig) -
     return WindowPerception(instances, depths, g)
 
 
-def depths_for_tracks(depths: np.ndarray) -> np.ndarray:
+def is_sparse_depth(depths: np.ndarray) -> bool:
+    """Depth valid on fewer than SPARSE_DEPTH_FRACTION of the pixels: projected LiDAR, not a depth model."""
+    return bool((depths > 0).mean() < SPARSE_DEPTH_FRACTION)
+
+
+def depths_for_tracks(depths: np.ndarray, camera: CameraConfig | None = None) -> np.ndarray:
     """The depth maps tracks are lifted with: sparse depth (LiDAR, under SPARSE_DEPTH_FRACTION of the
-    pixels valid) gets each empty pixel the nearest return within 4 px, since a tracked pixel
-    rarely lands exactly on a return; dense depth is returned as it is (the same object)."""
-    if (depths > 0).mean() < SPARSE_DEPTH_FRACTION:
+    pixels valid) is filled, since a tracked pixel rarely lands exactly on a return, as
+    ``camera.sparse_depth`` says: "nearest" (each empty pixel the nearest return within 4 px) or
+    "triangles" (``_geom.interpolate_sparse_depth``); dense depth is returned as it is (the same object)."""
+    camera = camera or CameraConfig()
+    if is_sparse_depth(depths):
+        if camera.sparse_depth == "triangles":
+            return np.stack([G.interpolate_sparse_depth(d, camera.triangle_max_edge, camera.triangle_depth_ratio)
+                             for d in depths])
         return np.stack([G.fill_sparse_depth(d) for d in depths])
     return depths
 
@@ -227,11 +237,13 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
     K = np.asarray(window.frames[0].K, float)
     clock = _StageClock()
     with clock("camera_motion"):
-        track_depths = depths_for_tracks(wp.depths)
+        track_depths = depths_for_tracks(wp.depths, config.camera)
         if track_depths is not wp.depths:
-            out.log.append("sparse depth: track points take the nearest depth within 4 px")
+            out.log.append("sparse depth: track points take the nearest depth within 4 px"
+                           if config.camera.sparse_depth == "nearest" else
+                           "sparse depth: track points take depth interpolated over the returns' triangles")
         cm = background_camera_motion(wp.grounding, track_depths, K, config.camera, with_scale=config.with_scale,
-                                      seed=config.seed)
+                                      seed=config.seed, instances=wp.instances, sparse=is_sparse_depth(wp.depths))
         out.log.extend(cm.log)
         out.cam_to_ref = cm.cam_to_ref
         if len(ids) > 1 and np.linalg.norm(cm.cam_to_ref[-1][:3, 3]) < 0.05 and cm.ok.all():
@@ -271,11 +283,25 @@ def _usable(wp: WindowPerception, n_frames: int, log: list[str]) -> bool:
 
 
 def background_camera_motion(grounding: Grounding, track_depths: np.ndarray, K: np.ndarray, camera: CameraConfig,
-                             *, with_scale: bool, seed: int) -> CameraMotion:
-    """Eq. 4 on a grounding's background tracks lifted with ``track_depths`` (T,H,W) metres, K (3,3)."""
+                             *, with_scale: bool, seed: int, instances: Sequence[Instances] | None = None,
+                             sparse: bool = False) -> CameraMotion:
+    """Eq. 4 on a grounding's background tracks lifted with ``track_depths`` (T,H,W) metres, K (3,3).
+    With ``camera.exclude_object_tracks`` and the window's ``instances``, tracks that enter an object's
+    predicted or tracked mask in any frame are left out (:func:`plot_train.plot.background.object_tracks`);
+    ``sparse``: the window's depth is sparse (LiDAR), for ``camera.depth_noise="auto"``."""
     bg = grounding.background
-    return estimate_camera_motion(grounding.tracks.tracks[:, bg], grounding.tracks.visibility[:, bg], track_depths,
-                                  K, camera, with_scale=with_scale, seed=seed)
+    log = []
+    if camera.exclude_object_tracks and instances is not None and len(bg):
+        from plot_train.plot.background import object_tracks
+
+        moving = object_tracks(grounding, instances)
+        log.append(f"camera motion: {int(moving.sum())} of {len(bg)} background tracks enter an object's "
+                   f"mask in some frame; left out")
+        bg = bg[~moving]
+    cm = estimate_camera_motion(grounding.tracks.tracks[:, bg], grounding.tracks.visibility[:, bg], track_depths,
+                                K, camera, with_scale=with_scale, seed=seed, sparse=sparse)
+    cm.log[:0] = log
+    return cm
 
 
 def window_link(prev_last: Frame, first: Frame, perception: Perception, config: PlotConfig) -> np.ndarray | None:
@@ -292,8 +318,9 @@ def window_link(prev_last: Frame, first: Frame, perception: Perception, config: 
     """
     wp = run_perception(Window(first.key[0], [prev_last, first]), perception, config.replace(object_points=1))
     pair_camera = dataclasses.replace(config.camera, visibility_threshold=0.0)
-    cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths), first.K, pair_camera,
-                                  with_scale=config.with_scale, seed=config.seed)
+    cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths, config.camera), first.K, pair_camera,
+                                  with_scale=config.with_scale, seed=config.seed, instances=wp.instances,
+                                  sparse=is_sparse_depth(wp.depths))
     return cm.cam_to_ref[1] if cm.ok[1] else None
 
 

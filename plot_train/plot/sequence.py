@@ -88,19 +88,26 @@ class FinishedWindow:
     frames: list[tuple[int, list[tuple[int, KittiObject]]]]
 
 
-def chain_windows(windows: list[FinishedWindow]) -> tuple[np.ndarray, dict[int, list[tuple[int, KittiObject]]]]:
+def chain_windows(windows: list[FinishedWindow], link_rule: str = "pair") -> tuple[np.ndarray,
+                                                                                 dict[int, list[tuple[int, KittiObject]]]]:
     """Poses (N, 4, 4), cam_t -> cam of the first window's first frame, of consecutive windows, and
     {frame number: [(track id, object)]} with each window's ids offset past the previous windows'.
 
-    A window whose link failed (None) is chained with the identity: its first camera is taken to be
-    the previous window's last one.
+    ``link_rule`` (``camera.link_rule``): "pair" chains each window with its link as registered, and a
+    failed link (None) with the identity (its first camera is taken to be the previous window's last
+    one); "consistent" chains with :func:`consistent_link` of the link and the frame steps on either
+    side of the boundary.
     """
     poses: list[np.ndarray] = []
     lines = []
     T_prev_last = np.eye(4)  # first camera of the sequence <- last camera of the previous window
     id_offset = 0
+    prev = None
     for w in windows:
-        link = w.link_to_previous if w.link_to_previous is not None else np.eye(4)
+        link = w.link_to_previous
+        if link_rule == "consistent" and prev is not None:
+            link = consistent_link(link, _last_step(prev.cam_to_ref), _first_step(w.cam_to_ref))
+        link = link if link is not None else np.eye(4)
         base = T_prev_last @ link if poses else np.eye(4)
         for t, (frame, objects) in enumerate(w.frames):
             poses.append(base @ w.cam_to_ref[t])
@@ -108,18 +115,61 @@ def chain_windows(windows: list[FinishedWindow]) -> tuple[np.ndarray, dict[int, 
                 lines.append((frame, tid + id_offset, o))
         T_prev_last = poses[-1]
         id_offset += w.n_tracks + 1
+        prev = w
     by_frame: dict[int, list[tuple[int, KittiObject]]] = {}
     for f, tid, o in lines:
         by_frame.setdefault(f, []).append((tid, o))
     return np.array(poses), by_frame
 
 
-def assemble_sequence(store, sequence: str, tasks: list[WindowTask]) -> int:
+def _last_step(cam_to_ref: np.ndarray) -> np.ndarray | None:
+    """cam(last) -> cam(last - 1) of a window (None for a one-frame window)."""
+    return np.linalg.inv(cam_to_ref[-2]) @ cam_to_ref[-1] if len(cam_to_ref) >= 2 else None
+
+
+def _first_step(cam_to_ref: np.ndarray) -> np.ndarray | None:
+    """cam(1) -> cam(0) of a window (None for a one-frame window)."""
+    return np.linalg.inv(cam_to_ref[0]) @ cam_to_ref[1] if len(cam_to_ref) >= 2 else None
+
+
+def consistent_link(link: np.ndarray | None, before: np.ndarray | None, after: np.ndarray | None) -> np.ndarray | None:
+    """The window link (4, 4) that agrees with the camera's motion on both sides of the boundary.
+
+    ``before`` / ``after``: the previous window's last frame step and this window's first (each
+    cam(t+1) -> cam(t), like the link). Video frames are a fraction of a second apart, so the three
+    are estimates of nearly the same step; the link is a 2-frame registration on its own tracks with
+    none of the windows' object masks, the one most easily pulled by traffic. With all three, the
+    medoid (the one with the least summed distance to the other two: translation metres + rotation
+    radians) is kept, so one wrong estimate of the three cannot win; with the link missing (failed),
+    the mean of the two steps (translation mean, rotation ``scipy`` mean); otherwise the link as it is.
+    """
+    if before is None or after is None:
+        return link
+    if link is None:
+        from scipy.spatial.transform import Rotation
+
+        out = np.eye(4)
+        out[:3, :3] = Rotation.from_matrix(np.stack([before[:3, :3], after[:3, :3]])).mean().as_matrix()
+        out[:3, 3] = 0.5 * (before[:3, 3] + after[:3, 3])
+        return out
+    cands = [before, link, after]
+    cost = [sum(_se3_distance(a, b) for b in cands) for a in cands]
+    return cands[int(np.argmin(cost))]
+
+
+def _se3_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Translation difference (m) plus relative rotation angle (rad) of two 4x4 rigid transforms."""
+    R = a[:3, :3].T @ b[:3, :3]
+    angle = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    return float(np.linalg.norm(a[:3, 3] - b[:3, 3])) + angle
+
+
+def assemble_sequence(store, sequence: str, tasks: list[WindowTask], link_rule: str = "pair") -> int:
     """Write ``sequence``'s poses and tracking file from the finished prefix of its windows in ``store``
     (a :class:`plot_train.plot.label_store.KittiFolderStore`); returns the number of frames chained.
 
     Only a contiguous prefix of windows can be chained to the first camera: a window not finished
-    yet (another shard's, a failed one) ends the chain.
+    yet (another shard's, a failed one) ends the chain. ``link_rule``: :func:`chain_windows`'.
     """
     finished = []
     for task in sorted((t for t in tasks if t.sequence == sequence and t.kind == "sequence"),
@@ -128,7 +178,7 @@ def assemble_sequence(store, sequence: str, tasks: list[WindowTask]) -> int:
         if w is None:
             break
         finished.append(w)
-    poses, by_frame = chain_windows(finished)
+    poses, by_frame = chain_windows(finished, link_rule)
     if len(poses):
         store.write_sequence(sequence, poses, by_frame)
     return len(poses)

@@ -29,6 +29,11 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     "background_exclude_boxes": True, "hungarian_iou": 0.4, "min_tracked_points": 3,
     "visibility_threshold": 0.6, "background_max_depth": 50.0, "with_scale": False,
     "camera_ransac_threshold": 0.3, "camera_ransac_iterations": 200, "camera_min_common": 30,
+    # issue 14's camera-motion switches (added since; defaults chosen on the real clip, docs/bench/real_labels.md)
+    "camera_track_visibility": "window", "camera_depth_noise": "relative", "camera_ransac_threshold_absolute": 0.1,
+    "camera_static_ground": False, "camera_ground_band": 0.15, "camera_exclude_object_tracks": False,
+    "camera_sparse_depth": "nearest", "camera_triangle_max_edge": 12.0, "camera_triangle_depth_ratio": 1.25,
+    "camera_link_rule": "pair",
     "object_ransac_threshold": 0.25, "object_ransac_iterations": 60, "object_yaw_only": True,
     "ego_relative_gate": 0.05, "object_min_common": 6, "moving_displacement": 2.0, "yaw_smoothing_frames": 3,
     "static_yaw": "auto", "resolve_static_flip": True, "static_shape_cue": False, "shape_cue_margin": 1.0,
