@@ -37,7 +37,7 @@ def synth(out: Path, seed: int, sequences: int, frames: int, res, objects: int) 
     return out
 
 
-def ap_table(world: Path, preset: str, window: int = 20):
+def ap_table(world: Path, preset: str, window: int = 20, label_config: str | None = None):
     from plot_train.data.synthetic.loader import list_sequences, load_truth, sequence_windows
     from plot_train.eval.kitti_ap import KittiEvalConfig, evaluate_kitti
     from plot_train.eval.labelset import LabelSet
@@ -46,7 +46,7 @@ def ap_table(world: Path, preset: str, window: int = 20):
     from plot_train.plot.pipeline import label_window, single_frame_baseline
 
     p = sim_perception(world, preset, seed=0)
-    cfg = PlotConfig()
+    cfg = PlotConfig.from_yaml(label_config) if label_config else PlotConfig()
     gts, plot, base, ates, seqs = [], [], [], [], {}
     for s in list_sequences(world):
         truth = load_truth(world, s)
@@ -134,6 +134,8 @@ def main() -> int:
     ap.add_argument("--presets", nargs="+", default=["default", "clean"])
     ap.add_argument("--skip-ap", action="store_true")
     ap.add_argument("--skip-timing", action="store_true")
+    ap.add_argument("--label-config", default=None,
+                    help="YAML of PlotConfig keys (as plot-train label --config) for the AP tables' labeler")
     ap.add_argument("--memory-child", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.memory_child:
@@ -148,7 +150,7 @@ def main() -> int:
               f"{args.frames} frames at {args.resolution[0]}x{args.resolution[1]}, 20-frame windows\n")
         for preset in args.presets:
             t0 = time.perf_counter()
-            res, ate, n_frames, n_gt, extra = ap_table(world, preset)
+            res, ate, n_frames, n_gt, extra = ap_table(world, preset, label_config=args.label_config)
             print(f"### sim preset `{preset}` ({n_frames} frames, GT rows {n_gt}, {time.perf_counter() - t0:.0f} s)\n")
             print("| labeler | class | AP_BEV@0.5 E/M/H | AP_3D@0.5 E/M/H | AP_BEV@0.3 E/M/H | AP_3D@0.3 E/M/H |")
             print("|---|---|---|---|---|---|")

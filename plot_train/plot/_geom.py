@@ -138,16 +138,14 @@ def interpolate_sparse_depth(depth: np.ndarray, max_edge_px: float = 12.0, max_d
         return base
     v, u = np.nonzero(valid)
     uv = np.column_stack([u, v]).astype(np.float64)
-    uv += np.random.default_rng(0).uniform(-0.01, 0.01, uv.shape)
     try:
-        tri = Delaunay(uv)
+        tri = Delaunay(uv + np.random.default_rng(0).uniform(-0.01, 0.01, uv.shape))
     except QhullError:  # all returns collinear: no triangle
         return base
-    corners = uv[tri.simplices]  # (m, 3, 2)
+    corners = uv[tri.simplices]  # (m, 3, 2), the returns' true pixels (the jitter only picks the triangles)
     inv = 1.0 / depth[v, u].astype(np.float64)[tri.simplices]  # (m, 3)
     edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(1)
     usable = (edge <= max_edge_px) & (inv.max(1) <= max_depth_ratio * inv.min(1))
-    h, w = depth.shape
     gy, gx = np.nonzero(~valid[v.min():v.max() + 1])
     gy = gy + v.min()
     q = np.column_stack([gx, gy]).astype(np.float64)
@@ -155,9 +153,13 @@ def interpolate_sparse_depth(depth: np.ndarray, max_edge_px: float = 12.0, max_d
     inside = s >= 0
     inside[inside] = usable[s[inside]]
     k = s[inside]
-    X = tri.transform[k]  # barycentric: b = T (q - r)
-    b2 = np.einsum("nij,nj->ni", X[:, :2], q[inside] - X[:, 2])
-    bary = np.column_stack([b2, 1.0 - b2.sum(1)])
+    p0 = corners[k, 0]
+    e1, e2, r = corners[k, 1] - p0, corners[k, 2] - p0, q[inside] - p0
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    det = np.where(np.abs(det) > 1e-12, det, np.inf)  # a sliver of collinear returns: its first corner
+    l1 = (r[:, 0] * e2[:, 1] - r[:, 1] * e2[:, 0]) / det
+    l2 = (e1[:, 0] * r[:, 1] - e1[:, 1] * r[:, 0]) / det
+    bary = np.column_stack([1.0 - l1 - l2, l1, l2])
     out = base.copy()
     out[gy[inside], gx[inside]] = (1.0 / np.einsum("ni,ni->n", bary, inv[k])).astype(out.dtype)
     return out

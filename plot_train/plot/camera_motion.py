@@ -96,9 +96,12 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
         kw = dict(with_scale=with_scale, threshold=threshold, iterations=camera.ransac_iterations,
                   seed=seed + 7919 * a + b)
         g = None if ground is None else ground[common]
+        reg = None
         if g is not None and g.sum() >= GROUND_MIN_TRACKS:
-            return _ground_ransac(src, dst, w, g, **kw), int(common.sum())
-        return _adaptive_ransac(src, dst, w, **kw), int(common.sum())
+            reg = _ground_ransac(src, dst, w, g, **kw)
+        if reg is None:  # no ground test, or too few ground tracks agree on a motion: all tracks vote
+            reg = _adaptive_ransac(src, dst, w, **kw)
+        return reg, int(common.sum())
 
     for t in range(1, T):
         n_direct = int((valid[t] & valid[0]).sum())
@@ -126,7 +129,7 @@ def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, 
 
 
 # a pair registers on its ground tracks (``camera.static_ground``) when it shares at least this many
-GROUND_MIN_TRACKS = 8
+GROUND_MIN_TRACKS = 12
 
 
 def _usable_tracks(vis: np.ndarray, z: np.ndarray, camera: CameraConfig, log: list[str]) -> np.ndarray:

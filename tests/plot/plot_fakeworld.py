@@ -242,3 +242,18 @@ def default_scene(T: int = 12, seed: int = 0, **kw) -> FakeWorld:
         FakeObject("Pedestrian", PED, (5.5, 10.0), velocity=(-0.05, 0.12), ry=0.0),
     ]
     return FakeWorld(objs, T=T, seed=seed, **kw)
+
+
+def ring_depth(depth: np.ndarray, K: np.ndarray, ring_deg: float = 1.0, azimuth_deg: float = 0.25) -> np.ndarray:
+    """A LiDAR-like sparse map of an exact depth map: one return per ray of rings ``ring_deg`` apart in
+    elevation (-12 to +2 deg), ``azimuth_deg`` apart along each ring, at the pixel the ray projects to."""
+    H, W = depth.shape
+    th, ph = np.meshgrid(np.radians(np.arange(-12, 3, ring_deg)), np.radians(np.arange(-45, 45, azimuth_deg)),
+                         indexing="ij")
+    d = np.stack([np.cos(th) * np.sin(ph), -np.sin(th), np.cos(th) * np.cos(ph)], -1).reshape(-1, 3)
+    u = np.rint(K[0, 2] + K[0, 0] * d[:, 0] / d[:, 2]).astype(int)
+    v = np.rint(K[1, 2] + K[1, 1] * d[:, 1] / d[:, 2]).astype(int)
+    ok = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+    out = np.zeros_like(depth)
+    out[v[ok], u[ok]] = depth[v[ok], u[ok]]
+    return out
