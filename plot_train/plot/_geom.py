@@ -117,52 +117,76 @@ def fill_sparse_depth(depth: np.ndarray, max_px: float = 4.0) -> np.ndarray:
 
 
 def interpolate_sparse_depth(depth: np.ndarray, max_edge_px: float = 12.0, max_depth_ratio: float = 1.25,
-                             fallback_px: float = 4.0) -> np.ndarray:
+                             fallback_px: float = 4.0, where: np.ndarray | None = None) -> np.ndarray:
     """Sparse depth (H, W) metres (projected LiDAR, 0 = none) -> depth interpolated over the returns'
     triangles; for sampling depth at sub-pixel track positions (object clouds keep the real returns).
 
-    The returns are triangulated in the image (scipy ``Delaunay``; a 0.01 px seeded jitter breaks the
-    pixel lattice's cocircular ties, on which Qhull is several times slower). Inside a triangle the
+    The returns are Delaunay-triangulated in the image (OpenCV ``Subdiv2D``, 3x faster than scipy's
+    Qhull on the pixel lattice of a projected scan) and the triangles rasterised
+    (:func:`_rasterise`). Inside a triangle the
     *inverse* depth is interpolated linearly: 1/z is linear in (u, v) on any plane, so a planar patch
     (the road between two LiDAR rings) gets its exact depth where nearest-return filling steps from
     ring to ring. A triangle bridges an object edge when it is long or spans two surfaces, so one is
     used only if its longest edge is <= ``max_edge_px`` and its vertices' max / min depth is <=
     ``max_depth_ratio``. Pixels in no usable triangle take the nearest return within ``fallback_px``
-    (:func:`fill_sparse_depth`); the returns keep their own depth.
+    (:func:`fill_sparse_depth`); the returns keep their own depth. ``where`` (H, W) bool: interpolate
+    only these pixels (e.g. around the tracked positions; the others keep the nearest return).
     """
-    from scipy.spatial import Delaunay, QhullError
+    import cv2
 
     valid = depth > 0
     base = fill_sparse_depth(depth, fallback_px)
     if valid.sum() < 3 or valid.all():
         return base
+    h, w = depth.shape
     v, u = np.nonzero(valid)
-    uv = np.column_stack([u, v]).astype(np.float64)
-    try:
-        tri = Delaunay(uv + np.random.default_rng(0).uniform(-0.01, 0.01, uv.shape))
-    except QhullError:  # all returns collinear: no triangle
+    sub = cv2.Subdiv2D((-1, -1, w + 2, h + 2))
+    sub.insert(np.column_stack([u, v]).astype(np.float32))
+    corners = np.asarray(sub.getTriangleList(), np.float64).reshape(-1, 3, 2)  # the returns' pixels
+    # Subdiv2D's triangles that touch its three virtual outer vertices lie outside the image: dropped
+    inside_img = ((corners >= 0) & (corners < [w, h])).all((1, 2))
+    corners = corners[inside_img]
+    if not len(corners):
         return base
-    corners = uv[tri.simplices]  # (m, 3, 2), the returns' true pixels (the jitter only picks the triangles)
-    inv = 1.0 / depth[v, u].astype(np.float64)[tri.simplices]  # (m, 3)
+    cu, cw = np.rint(corners[..., 0]).astype(np.int64), np.rint(corners[..., 1]).astype(np.int64)
+    inv = 1.0 / depth[cw, cu].astype(np.float64)  # (m, 3)
     edge = np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2).max(1)
     usable = (edge <= max_edge_px) & (inv.max(1) <= max_depth_ratio * inv.min(1))
-    gy, gx = np.nonzero(~valid[v.min():v.max() + 1])
-    gy = gy + v.min()
-    q = np.column_stack([gx, gy]).astype(np.float64)
-    s = tri.find_simplex(q)
-    inside = s >= 0
-    inside[inside] = usable[s[inside]]
-    k = s[inside]
-    p0 = corners[k, 0]
-    e1, e2, r = corners[k, 1] - p0, corners[k, 2] - p0, q[inside] - p0
-    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-    det = np.where(np.abs(det) > 1e-12, det, np.inf)  # a sliver of collinear returns: its first corner
-    l1 = (r[:, 0] * e2[:, 1] - r[:, 1] * e2[:, 0]) / det
-    l2 = (e1[:, 0] * r[:, 1] - e1[:, 1] * r[:, 0]) / det
-    bary = np.column_stack([1.0 - l1 - l2, l1, l2])
+    todo = ~valid if where is None else (~valid & where)
+    px, py, value = _rasterise(corners[usable], inv[usable], todo)
     out = base.copy()
-    out[gy[inside], gx[inside]] = (1.0 / np.einsum("ni,ni->n", bary, inv[k])).astype(out.dtype)
+    out[py, px] = (1.0 / value).astype(out.dtype)
     return out
+
+
+def _rasterise(corners: np.ndarray, inv: np.ndarray, todo: np.ndarray):
+    """Pixels (x, y) of ``todo`` (H, W) inside the triangles ``corners`` (m, 3, 2) px, with the inverse
+    depth ``inv`` (m, 3) interpolated there (barycentric). Each triangle's bounding box is scanned
+    (LiDAR triangles span a few pixels), all at once."""
+    h, w = todo.shape
+    lo = np.clip(np.floor(corners.min(1)), 0, [w - 1, h - 1]).astype(np.int64)
+    hi = np.clip(np.ceil(corners.max(1)), 0, [w - 1, h - 1]).astype(np.int64)
+    size = hi - lo + 1
+    n = size[:, 0] * size[:, 1]
+    tri = np.repeat(np.arange(len(corners)), n)
+    off = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    px = lo[tri, 0] + off % size[tri, 0]
+    py = lo[tri, 1] + off // size[tri, 0]
+    keep = todo[py, px]
+    tri, px, py = tri[keep], px[keep], py[keep]
+    p0 = corners[tri, 0]
+    e1, e2 = corners[tri, 1] - p0, corners[tri, 2] - p0
+    rx, ry = px - p0[:, 0], py - p0[:, 1]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    good = np.abs(det) > 1e-12  # collinear returns (one ring) make no triangle
+    det = np.where(good, det, 1.0)
+    l1 = (rx * e2[:, 1] - ry * e2[:, 0]) / det
+    l2 = (e1[:, 0] * ry - e1[:, 1] * rx) / det
+    eps = 1e-9
+    inside = good & (l1 >= -eps) & (l2 >= -eps) & (l1 + l2 <= 1 + eps)
+    tri, px, py, l1, l2 = tri[inside], px[inside], py[inside], l1[inside], l2[inside]
+    value = (1.0 - l1 - l2) * inv[tri, 0] + l1 * inv[tri, 1] + l2 * inv[tri, 2]
+    return px, py, value
 
 
 def backproject(xy: np.ndarray, z: np.ndarray, K: np.ndarray) -> np.ndarray:

@@ -1,15 +1,27 @@
 """Camera motion from background trajectories (PLOT Sec. 3.2, Eq. 4).
 
 Background tracks are lifted to 3D with the depth of each frame (bilinear on smooth depth, nearest
-across depth edges: ``_geom.sample_depth``). For each frame t, Umeyama inside RANSAC aligns its points to the
-reference frame r = 0, giving ``cam_to_ref[t]`` (X_ref = cam_to_ref[t] @ X_t, metres).
+across depth edges: ``_geom.sample_depth``; sparse LiDAR depth is filled first, by the nearest return
+or over the returns' triangles, ``camera.sparse_depth``: ``pipeline.depths_for_tracks``). For each
+frame t, Umeyama inside RANSAC aligns its points to the reference frame r = 0, giving
+``cam_to_ref[t]`` (X_ref = cam_to_ref[t] @ X_t, metres).
 
 Masks of Eq. 4, as implemented:
     M (depth mask): depth valid (> 0) and <= ``camera.background_max_depth`` (50 m) in both frames.
     V (mutual visibility): our tracks carry bool visibility, so a point counts for the pair (t, r)
-      only if visible in both frames. The appendix's 0.6 threshold is applied per track as the
-      minimum fraction of the window's frames it is visible in; less persistent tracks are left out
-      (if that leaves fewer than ``camera.min_common`` tracks, the threshold is dropped and logged).
+      only if visible in both frames. With ``camera.track_visibility="window"`` the appendix's 0.6 is
+      also applied per track as the minimum fraction of the window's frames it is visible in (if that
+      leaves fewer than ``camera.min_common`` tracks, the threshold is dropped and logged); "pair" is
+      the paper's V alone. On a forward-driving camera the road tracks leave the image within a few
+      frames, so the window rule keeps mostly what moves with the camera (docs/bench/real_labels.md).
+Weights and RANSAC floor follow the depth's error model (``camera.depth_noise``): 1 / z and
+``ransac_threshold`` for depth whose error grows with depth (monocular), uniform weights and
+``ransac_threshold_absolute`` for LiDAR's centimetres at any range ("auto": by the depth's sparsity).
+The static world (``camera.static_ground``): where a ground plane is found in the frames
+(:func:`plot_train.geometry.plane.fit_ground_plane`), the motion is hypothesised and scored on the
+tracks that stay on it (a vehicle's points lie above the road, so traffic cannot outvote the road),
+then refitted on every track that agrees. Tracks that enter an object's mask in any frame
+(``camera.exclude_object_tracks``, :mod:`plot_train.plot.background`) are left out by the caller.
 Chaining: a frame sharing at least ``camera.min_common`` usable tracks with the reference is
 registered to it directly (no drift); otherwise it is registered to its predecessor t-1 and
 composed with t-1's pose; if that fails too, it keeps t-1's pose (flagged not ok).

@@ -107,24 +107,24 @@ class CameraConfig:
     # issue 14 (camera_motion.py's docstring says how each works; docs/bench/real_labels.md what each bought):
     # "window": a track counts if visible in >= visibility_threshold of the window; "pair": the paper's
     # V alone (visible, with usable depth, in both frames of the pair)
-    track_visibility: str = _flat("window", "camera_track_visibility")
+    track_visibility: str = _flat("pair", "camera_track_visibility")
     # the depth's error model, which sets the fit's weights and RANSAC floor: "relative" (monocular, the
     # error grows with depth: weights 1/z, ransac_threshold), "absolute" (LiDAR, centimetres at any range:
     # uniform weights, ransac_threshold_absolute), "auto": absolute on sparse depth, relative on dense
     depth_noise: str = _flat("relative", "camera_depth_noise")
     ransac_threshold_absolute: float = _flat(0.1, "camera_ransac_threshold_absolute")  # m
     static_ground: bool = _flat(False, "camera_static_ground")  # the motion is the ground tracks'
-    ground_band: float = _flat(0.15, "camera_ground_band")  # m; a ground track is this close to the plane
+    ground_band: float = _flat(0.25, "camera_ground_band")  # m; a ground track is this close to the plane
     exclude_object_tracks: bool = _flat(False, "camera_exclude_object_tracks")  # in an object's region
     # how track pixels get depth from sparse depth (projected LiDAR): "nearest" return within 4 px, or
     # "triangles": inverse depth interpolated over the returns' Delaunay triangles no longer than
     # triangle_max_edge px whose depths differ by under triangle_depth_ratio (nearest elsewhere)
-    sparse_depth: str = _flat("nearest", "camera_sparse_depth")
+    sparse_depth: str = _flat("triangles", "camera_sparse_depth")
     triangle_max_edge: float = _flat(12.0, "camera_triangle_max_edge")  # px
     triangle_depth_ratio: float = _flat(1.25, "camera_triangle_depth_ratio")  # max / min depth of a triangle
     # windows chained with their 2-frame link as registered ("pair") or with the one of (link, the step
     # before, the step after) that agrees with the other two ("consistent", sequence.consistent_link)
-    link_rule: str = _flat("pair", "camera_link_rule")
+    link_rule: str = _flat("consistent", "camera_link_rule")
 
     def __post_init__(self) -> None:
         _check_at_least_one(self, "ransac_iterations")
@@ -475,11 +475,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     "sim3": {"with_scale": True},
     # project addition: static cars' headings from their shape where it is clear
     "shape_cue": {"static_shape_cue": True},
+    # masks in a few frames only (e.g. 2D boxes of some labeled frames): the camera motion keeps off the
+    # tracks that enter an object's mask and takes the ground's motion (docs/bench/real_labels.md)
+    "few_masks": {"camera_exclude_object_tracks": True, "camera_static_ground": True, "camera_depth_noise": "auto"},
 }
 
 
 def preset(name: str) -> PlotConfig:
-    """A named preset (``default``, ``no_gom``, ``no_fusion``, ``sim3``, ``shape_cue``)."""
+    """A named preset (``default``, ``no_gom``, ``no_fusion``, ``sim3``, ``shape_cue``, ``few_masks``)."""
     if name not in PRESETS:
         raise ValueError(f"unknown PLOT preset '{name}'; known: {sorted(PRESETS)}")
     return PlotConfig.from_dict(PRESETS[name], source=f"preset '{name}'")

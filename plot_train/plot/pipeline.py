@@ -191,18 +191,38 @@ def is_sparse_depth(depths: np.ndarray) -> bool:
     return bool((depths > 0).mean() < SPARSE_DEPTH_FRACTION)
 
 
-def depths_for_tracks(depths: np.ndarray, camera: CameraConfig | None = None) -> np.ndarray:
+def depths_for_tracks(depths: np.ndarray, camera: CameraConfig | None = None,
+                      tracks: Tracks | None = None) -> np.ndarray:
     """The depth maps tracks are lifted with: sparse depth (LiDAR, under SPARSE_DEPTH_FRACTION of the
     pixels valid) is filled, since a tracked pixel rarely lands exactly on a return, as
     ``camera.sparse_depth`` says: "nearest" (each empty pixel the nearest return within 4 px) or
-    "triangles" (``_geom.interpolate_sparse_depth``); dense depth is returned as it is (the same object)."""
+    "triangles" (``_geom.interpolate_sparse_depth``; with ``tracks`` (the window's, (T, N, 2) pixels)
+    only the pixels around the tracked positions, the ones ``_geom.sample_depth`` reads, are
+    interpolated, the rest keep the nearest return); dense depth is returned as it is (the same object)."""
     camera = camera or CameraConfig()
-    if is_sparse_depth(depths):
-        if camera.sparse_depth == "triangles":
-            return np.stack([G.interpolate_sparse_depth(d, camera.triangle_max_edge, camera.triangle_depth_ratio)
-                             for d in depths])
+    if not is_sparse_depth(depths):
+        return depths
+    if camera.sparse_depth == "nearest":
         return np.stack([G.fill_sparse_depth(d) for d in depths])
-    return depths
+    out = []
+    for t, d in enumerate(depths):
+        where = None if tracks is None else _around(tracks.tracks[t], d.shape)
+        out.append(G.interpolate_sparse_depth(d, camera.triangle_max_edge, camera.triangle_depth_ratio, where=where))
+    return np.stack(out)
+
+
+def _around(xy: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) bool: the 2 x 2 pixels around each sub-pixel position (x, y) of ``xy`` (N, 2)."""
+    h, w = shape
+    mask = np.zeros(shape, bool)
+    xy = xy[np.isfinite(xy).all(1)]
+    x0, y0 = np.floor(xy[:, 0]).astype(np.int64), np.floor(xy[:, 1]).astype(np.int64)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            x, y = x0 + dx, y0 + dy
+            ok = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+            mask[y[ok], x[ok]] = True
+    return mask
 
 
 # ---------------------------------------------------------------------------------- the window
@@ -237,7 +257,7 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
     K = np.asarray(window.frames[0].K, float)
     clock = _StageClock()
     with clock("camera_motion"):
-        track_depths = depths_for_tracks(wp.depths, config.camera)
+        track_depths = depths_for_tracks(wp.depths, config.camera, wp.grounding.tracks)
         if track_depths is not wp.depths:
             out.log.append("sparse depth: track points take the nearest depth within 4 px"
                            if config.camera.sparse_depth == "nearest" else
@@ -318,7 +338,8 @@ def window_link(prev_last: Frame, first: Frame, perception: Perception, config: 
     """
     wp = run_perception(Window(first.key[0], [prev_last, first]), perception, config.replace(object_points=1))
     pair_camera = dataclasses.replace(config.camera, visibility_threshold=0.0)
-    cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths, config.camera), first.K, pair_camera,
+    cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths, config.camera, wp.grounding.tracks),
+                                  first.K, pair_camera,
                                   with_scale=config.with_scale, seed=config.seed, instances=wp.instances,
                                   sparse=is_sparse_depth(wp.depths))
     return cm.cam_to_ref[1] if cm.ok[1] else None
