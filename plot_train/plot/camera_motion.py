@@ -70,7 +70,7 @@ def lift_tracks(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarr
 
 def estimate_camera_motion(xy: np.ndarray, vis: np.ndarray, depths: np.ndarray, K: np.ndarray,
                            camera: CameraConfig, *, with_scale: bool, seed: int,
-                           sparse: bool = False) -> CameraMotion:
+                           sparse: bool) -> CameraMotion:
     """Eq. 4 for every frame against frame 0.
 
     Args:

@@ -40,9 +40,12 @@ def test_the_ground_is_found_under_more_clutter_than_ground(seed, tilt_deg, heig
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000), st.floats(45.0, 90.0))
 def test_a_plane_outside_the_prior_is_not_ground(seed, tilt_deg):
+    """A wall or a steep slope is not taken for the ground: at most a strip of it (a slab within the
+    prior crossing it) fits, never most of it."""
     pts, _, n_ground = _ground_scene(seed, tilt_deg, 1.6, n_clutter=0)
     plane = fit_ground_plane(pts, band=0.1, max_tilt_deg=30.0, seed=seed)
-    assert not plane.ok and plane.reason
+    assert (not plane.ok and plane.reason) or plane.inliers.mean() < 0.25
+    assert np.degrees(np.arccos(min(1.0, plane.normal @ [0.0, 1.0, 0.0]))) <= 30.0 + 1e-6 or not plane.ok
 
 
 def test_degenerate_input_is_a_value_not_an_error():

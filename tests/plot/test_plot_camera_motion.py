@@ -9,7 +9,7 @@ from plot_train.plot.config import CameraConfig
 def _motion(tr, depths, K, *, with_scale=False, **camera):
     """Eq. 4 with the default camera section, ``camera`` fields changed."""
     return estimate_camera_motion(tr.tracks, tr.visibility, depths, K, CameraConfig(**camera), with_scale=with_scale,
-                                  seed=0)
+                                  seed=0, sparse=False)
 
 
 def _grid_tracks(world, step=12, every=4):
@@ -67,10 +67,10 @@ def test_degenerate_inputs_give_identity_not_errors(scene):
     cm = _motion(tr, np.zeros_like(depths), w.K)
     assert np.allclose(cm.cam_to_ref, np.eye(4)) and not cm.ok[1:].any() and cm.log
     one = estimate_camera_motion(tr.tracks[:1], tr.visibility[:1], depths[:1], w.K, CameraConfig(), with_scale=False,
-                                 seed=0)
+                                 seed=0, sparse=False)
     assert one.cam_to_ref.shape == (1, 4, 4) and one.ok.all()
     none = estimate_camera_motion(np.zeros((5, 0, 2)), np.zeros((5, 0), bool), depths[:5], w.K, CameraConfig(),
-                                  with_scale=False, seed=0)
+                                  with_scale=False, seed=0, sparse=False)
     assert np.allclose(none.cam_to_ref, np.eye(4))
 
 
@@ -79,3 +79,21 @@ def test_static_camera_is_identity(static_camera_scene):
     tr, depths = _grid_tracks(w)
     cm = _motion(tr, depths, w.K)
     assert np.abs(cm.cam_to_ref[:, :3, 3]).max() < 0.02
+
+
+def test_the_window_visibility_rule_drops_short_tracks_the_pair_rule_keeps(scene):
+    """Tracks visible in half of the window: the appendix's 0.6-of-the-window rule has none left and
+    drops itself (logged); the paper's V (the pair's mutual visibility) registers on them directly."""
+    w = scene
+    tr, depths = _grid_tracks(w)
+    vis = tr.visibility.copy()
+    T = vis.shape[0]
+    start = tr.queries[:, 0].astype(int)
+    for i, s in enumerate(start):  # each track visible from its query frame for T // 2 frames only
+        vis[:, i] &= (np.arange(T) >= s) & (np.arange(T) < s + T // 2)
+    short = type(tr)(tr.tracks, vis, tr.queries)
+    window = _motion(short, depths, w.K, track_visibility="window")
+    pair = _motion(short, depths, w.K, track_visibility="pair")
+    assert any("visibility threshold dropped" in line for line in window.log)
+    assert not any("visibility" in line for line in pair.log)
+    assert pair.ok.all() and ate(pair.cam_to_ref, w.poses).max() < 0.1
