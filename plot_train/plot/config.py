@@ -181,6 +181,12 @@ class OutlierConfig:
             _bad(self, "method", f"must be one of {OUTLIER_FILTERS}")
 
 
+def _face_widths() -> dict[str, float]:
+    # widest back / front of the class (KITTI car widths 1.4-1.9 m; a cyclist's back ~0.6 m,
+    # its side 1.8 m): a face no wider than this may be a back or a front; pedestrians have no rule
+    return {"Car": 2.0, "Cyclist": 1.0}
+
+
 @dataclass(frozen=True)
 class MotionConfig:
     """Motion state and yaw (Eq. 5-7). Units: metres, frames, radians."""
@@ -195,13 +201,32 @@ class MotionConfig:
     # the traffic / ego rule above elsewhere.
     static_shape_cue: bool = False
     shape_cue_margin: float = 1.0  # |car_rear_score| needed to decide by shape
+    # Static headings of one-face and partial clouds (issue 14; motion.lshape_fit, face_axis,
+    # creep_heading; pipeline.static_heading). All four switches off is the behaviour before them.
+    lshape_trim: float = 5.0  # percent: the L-shape rectangle's sides at these percentiles (0: min / max)
+    face_axis: bool = True  # a cloud with no side longer than face_max_width: a thin one is a back / front
+    # face (its normal is the length axis), a compact one is ambiguous (the cues below pick the axis)
+    face_max_width: dict[str, float] = field(default_factory=_face_widths)  # m per class; others: no rule
+    face_max_depth_ratio: float = 0.5  # a face: depth <= this x its width
+    axis_tie_cue: bool = True  # ambiguous clouds: the axis nearer the creep direction, else the ego travel
+    creep_cue: bool = True  # a static object that creeps consistently: its direction picks ambiguous axes
+    creep_min_displacement: float = 0.5  # m over the window (below moving_displacement: still static)
+    creep_min_consistency: float = 0.9  # correlation of the position along the creep with time
 
     def __post_init__(self) -> None:
-        _check_positive(self, "moving_displacement")
+        widths = {str(k): float(v) for k, v in dict(self.face_max_width).items()}
+        object.__setattr__(self, "face_max_width", widths)
+        _check_positive(self, "moving_displacement", "face_max_depth_ratio", "creep_min_displacement")
         if float(self.shape_cue_margin) < 0:
             _bad(self, "shape_cue_margin", "must be >= 0")
         if self.static_yaw not in STATIC_YAW_METHODS:
             _bad(self, "static_yaw", "must be 'pca', 'lshape' or 'auto'")
+        if not 0.0 <= float(self.lshape_trim) < 50.0:
+            _bad(self, "lshape_trim", "must be a percentile in [0, 50)")
+        if any(not v > 0 for v in widths.values()):
+            _bad(self, "face_max_width", "every class's width must be > 0 m")
+        if not -1.0 <= float(self.creep_min_consistency) <= 1.0:
+            _bad(self, "creep_min_consistency", "must be a correlation in [-1, 1]")
 
 
 def _kitti_size_priors() -> dict[str, tuple[float, float, float]]:
@@ -254,6 +279,8 @@ FLAT_ORDER = (
     "object_ransac_threshold", "object_ransac_iterations", "object_yaw_only", "ego_relative_gate",
     "object_min_common", "moving_displacement", "yaw_smoothing_frames", "static_yaw", "resolve_static_flip",
     "static_shape_cue", "shape_cue_margin",
+    "lshape_trim", "face_axis", "face_max_width", "face_max_depth_ratio", "axis_tie_cue", "creep_cue",
+    "creep_min_displacement", "creep_min_consistency",
     "tau", "max_missed", "min_track_length", "gom_class_vote", "gom_merge_duplicates", "gom_relink",
     "gom_discard_incoherent", "merge_iou", "merge_min_fraction", "relink_distance", "incoherent_max_size",
     "incoherent_depth_jump",

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plot_train.geometry.pca import robust_extents
 from plot_train.plot import _geom as G
 
 
@@ -264,42 +265,154 @@ def ego_heading(cam_to_ref: np.ndarray) -> float:
     return G.direction_to_ry(fwd[0], fwd[2])
 
 
-def lshape_yaw(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed: int = 0,
-               d0: float = 0.05, return_fit: bool = False):
-    """Yaw (KITTI ry, folded to [-pi/2, pi/2)) of the BEV rectangle that best hugs the points.
+@dataclass(frozen=True)
+class LShapeFit:
+    """The BEV rectangle of ``lshape_fit``: yaw ``ry`` of its length axis (KITTI, folded to
+    [-pi/2, pi/2)), its trimmed ``length`` >= ``width`` (m, x-z plane) and ``on_sides``, the share of
+    the points within 2 ``d0`` or 3 % of its size of a side (near 1 for a clean L or a clean face)."""
+
+    ry: float
+    length: float
+    width: float
+    on_sides: float
+
+
+LSHAPE_TIE = 0.01  # relative closeness score within which lshape_fit's candidate axes tie
+
+
+def lshape_fit(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed: int = 0, d0: float = 0.05,
+               trim: float = 0.0) -> LShapeFit:
+    """The BEV rectangle that best hugs the points (camera frame (N, 3), metres; x and z are used).
 
     L-shape fitting with the closeness criterion (Zhang et al., "Efficient L-Shape Fitting for
     Vehicle Detection Using Laser Scanners", IV 2017): for candidate axes every 90/``steps``
-    degrees, each point's distance d to the nearest side of the min-max rectangle scores
-    1 / max(d, ``d0``); the best-scoring axes win, the longer side being the length axis. Unlike
-    PCA it is not pulled off axis by an L-shaped cloud (a back face plus part of one side, the
-    usual view of a parked car); unlike the least-area rectangle it is not flat for such clouds.
-    With ``return_fit`` also the share of points lying on the rectangle's sides (within 2 ``d0``
-    or 3 % of its size): near 1 for a clean L, low for a cloud smeared by depth noise.
+    degrees, each point's distance d to the nearest side of the rectangle scores 1 / max(d, ``d0``);
+    the best-scoring axes win, the longer side being the length axis. Unlike PCA it is not pulled
+    off axis by an L-shaped cloud (a back face plus part of one side, the usual view of a parked
+    car); unlike the least-area rectangle it is not flat for such clouds.
+    ``trim`` (percent, 0 <= trim < 50): the rectangle's sides sit at the ``trim`` and 100 - ``trim``
+    percentiles along each candidate axis instead of the min and max, and d is the distance to the
+    nearer side line, inside or out. With min / max (``trim`` = 0, the paper's criterion) one stray
+    point (depth bleeding past a mask edge, a return of the ground or of a neighbour) pushes a side
+    off the cloud: the true axis then scores no better than others and the spans (so length and
+    width) are the stray point's; trimmed sides stay on the faces. With ``trim`` > 0 the axes
+    whose score is within ``LSHAPE_TIE`` of the best tie (points nearer than ``d0`` all score
+    alike, so a short clean face ties over a few degrees) and the one with the least mean squared
+    distance to the sides wins.
+    Fewer than 3 finite points: ry 0, zero sizes and on_sides 0.
     """
+    if not 0.0 <= trim < 50.0:
+        raise ValueError(f"lshape_fit: trim must be a percentile in [0, 50), got {trim!r}")
     xz = np.asarray(points, float)[:, [0, 2]]
     xz = xz[np.isfinite(xz).all(1)]
     if len(xz) < 3:
-        return (0.0, 0.0) if return_fit else 0.0
+        return LShapeFit(0.0, 0.0, 0.0, 0.0)
     if len(xz) > max_points:
         xz = xz[np.random.default_rng(seed).choice(len(xz), max_points, replace=False)]
     th = np.arange(steps) * (np.pi / 2) / steps
     c, s = np.cos(th), np.sin(th)
     a = xz[None, :, 0] * c[:, None] + xz[None, :, 1] * s[:, None]  # along (c, s)
     b = -xz[None, :, 0] * s[:, None] + xz[None, :, 1] * c[:, None]  # along (-s, c)
-    amin, amax = a.min(1, keepdims=True), a.max(1, keepdims=True)
-    bmin, bmax = b.min(1, keepdims=True), b.max(1, keepdims=True)
-    da = np.minimum(amax - a, a - amin)
-    db = np.minimum(bmax - b, b - bmin)
-    score = (1.0 / np.maximum(np.minimum(da, db), d0)).sum(1)
-    k = int(np.argmax(score))
+    if trim > 0:
+        amin, amax = (q[:, None] for q in np.percentile(a, [trim, 100.0 - trim], axis=1))
+        bmin, bmax = (q[:, None] for q in np.percentile(b, [trim, 100.0 - trim], axis=1))
+    else:
+        amin, amax = a.min(1, keepdims=True), a.max(1, keepdims=True)
+        bmin, bmax = b.min(1, keepdims=True), b.max(1, keepdims=True)
+    da = np.minimum(np.abs(amax - a), np.abs(a - amin))
+    db = np.minimum(np.abs(bmax - b), np.abs(b - bmin))
+    dist = np.minimum(da, db)
+    score = (1.0 / np.maximum(dist, d0)).sum(1)
+    if trim > 0:
+        # Points closer than d0 all score the same, so a short clean face ties over a few degrees
+        # (atan(2 d0 / its length)); of the axes within LSHAPE_TIE of the best, the least-squares one.
+        tied = np.flatnonzero(score >= (1.0 - LSHAPE_TIE) * score.max())
+        k = int(tied[np.argmin((dist[tied] ** 2).mean(1))])
+    else:
+        k = int(np.argmax(score))  # the published criterion as it is
     span_a, span_b = float(amax[k, 0] - amin[k, 0]), float(bmax[k, 0] - bmin[k, 0])
     dx, dz = (c[k], s[k]) if span_a >= span_b else (-s[k], c[k])
-    ry = _fold(G.direction_to_ry(dx, dz))
-    if return_fit:
-        near = float((np.minimum(da[k], db[k]) < max(2 * d0, 0.03 * max(span_a, span_b))).mean())
-        return ry, near
-    return ry
+    near = float((dist[k] < max(2 * d0, 0.03 * max(span_a, span_b))).mean())
+    return LShapeFit(_fold(G.direction_to_ry(dx, dz)), max(span_a, span_b), min(span_a, span_b), near)
+
+
+def lshape_yaw(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed: int = 0,
+               d0: float = 0.05, return_fit: bool = False, trim: float = 0.0):
+    """Yaw (KITTI ry, folded to [-pi/2, pi/2)) of ``lshape_fit``'s rectangle; with ``return_fit``
+    (ry, on_sides). Arguments as ``lshape_fit``."""
+    fit = lshape_fit(points, steps=steps, max_points=max_points, seed=seed, d0=d0, trim=trim)
+    return (fit.ry, fit.on_sides) if return_fit else fit.ry
+
+
+# The face rule's spans: the percentiles the box fit measures a cloud's extents with by default
+# (BoxConfig.extent_low / extent_high), so "longer than a car's width" agrees with the box's length.
+FACE_SPAN_PERCENTILES = (5.0, 95.0)
+
+
+def face_axis(points: np.ndarray, ry: float, max_width: float, max_depth_ratio: float) -> tuple[float, str]:
+    """Which of the axis ``ry`` and its normal is the length axis of a cloud, by its visible faces.
+
+    ``points`` (N, 3) camera frame, metres; ``ry`` a folded yaw axis of the cloud (from PCA or the
+    L-shape fit), same frame. The spans along ``ry`` and across it (x-z plane, 5-95th percentiles)
+    decide, with ``long`` >= ``short`` the two spans:
+      ``"clear"``: ``long`` > ``max_width`` (m, the class's widest width): a side face is seen (alone
+        or as an L), and a side is the length: the axis along ``long``;
+      ``"face"``: otherwise, when ``short`` <= ``max_depth_ratio`` * ``long``: one thin face no
+        wider than the object, its back or front (a car seen from straight behind, whose glass
+        lets the LiDAR through): the face is across the heading, the axis is its normal;
+      ``"ambiguous"``: otherwise (a compact blob, a far or sparse cloud): the geometry cannot tell
+        the length from the width; ``ry`` is returned unchanged and the caller picks one of the two
+        axes by another cue (``nearer_axis``).
+    Returns (folded ry, kind). Fewer than 3 finite points: (``ry``, ``"ambiguous"``).
+    """
+    pts = np.asarray(points, float)
+    pts = pts[np.isfinite(pts).all(1)]
+    if len(pts) < 3:
+        return _fold(ry), "ambiguous"
+    _, ext = robust_extents(pts, ry, *FACE_SPAN_PERCENTILES)
+    along, across = float(ext[0]), float(ext[2])
+    long_ry, short_ry = (ry, ry + np.pi / 2) if along >= across else (ry + np.pi / 2, ry)
+    long, short = max(along, across), min(along, across)
+    if long > max_width:
+        return _fold(long_ry), "clear"
+    if short <= max_depth_ratio * long:
+        return _fold(short_ry), "face"
+    return _fold(ry), "ambiguous"
+
+
+def nearer_axis(ry: float, cue_ry: float) -> float:
+    """Of the folded axis ``ry`` and its normal (ry + pi/2), the one nearer to ``cue_ry`` modulo pi
+    (radians, one frame); folded."""
+    d = abs(G.wrap_angle(2 * (ry - cue_ry))) / 2  # axis distance in [0, pi/2]
+    return _fold(ry if d <= np.pi / 4 else ry + np.pi / 2)
+
+
+def creep_heading(world: dict[int, np.ndarray], min_displacement: float, min_consistency: float) -> float | None:
+    """World heading (KITTI ry in the reference camera) of a slow but consistent displacement, or None.
+
+    ``world[t]`` (3,): the object's position in the reference camera at window index t (metres).
+    A least-squares line through the ground-plane positions against time gives a velocity v; the
+    object creeps when (1) the displacement the line spans, |v| (t_last - t_first), is at least
+    ``min_displacement`` (m) and (2) it is consistent: the correlation of the positions along v
+    with time is at least ``min_consistency`` (1 for steady motion; noise around a standing
+    object, and a back-and-forth drift, score low, so that a jittered registration does not
+    read as a direction). Fewer than 3 frames: None.
+    """
+    fr = np.array(sorted(world), float)
+    if len(fr) < 3:
+        return None
+    xz = np.array([np.asarray(world[int(t)], float)[[0, 2]] for t in fr])
+    if not np.isfinite(xz).all():
+        return None
+    tc = fr - fr.mean()
+    vel = (tc[:, None] * (xz - xz.mean(0))).sum(0) / (tc ** 2).sum()
+    speed = float(np.linalg.norm(vel))
+    if speed * (fr[-1] - fr[0]) < min_displacement or speed <= 0:
+        return None
+    along = (xz - xz.mean(0)) @ (vel / speed)
+    if along.std() <= 0 or float(np.corrcoef(tc, along)[0, 1]) < min_consistency:
+        return None
+    return G.direction_to_ry(vel[0], vel[1])
 
 
 def _fold(ry: float) -> float:

@@ -42,8 +42,11 @@ from plot_train.plot.grounding import Grounding, ground_window
 from plot_train.plot.memory import ObjectTrack, detection_centres, run_memory
 from plot_train.plot.motion import (
     car_rear_score,
+    creep_heading,
     ego_heading,
-    lshape_yaw,
+    face_axis,
+    lshape_fit,
+    nearer_axis,
     object_points,
     resolve_flip,
     robust_endpoint_displacement,
@@ -369,7 +372,8 @@ def assign_yaws(records: Sequence[TrackRecord], cam_to_ref: np.ndarray, motion: 
     """Motion state and per-frame yaw of every record (Eq. 5-7), set on the records.
 
     Moving objects first: their world headings resolve the 180 deg ambiguity of static objects of
-    the same class (motion.py's module docstring); ``stats`` counts static headings set by shape.
+    the same class (motion.py's module docstring); ``stats`` counts static headings set by shape,
+    static axes by kind (``static_axis_clear`` / ``_face`` / ``_ambiguous``) and creeping objects.
     """
     moving_heads: dict[str, list[float]] = {}
     for rec in records:
@@ -382,21 +386,29 @@ def assign_yaws(records: Sequence[TrackRecord], cam_to_ref: np.ndarray, motion: 
     for rec in records:
         if rec.moving:
             continue
+        creep = creep_heading(rec.world, motion.creep_min_displacement, motion.creep_min_consistency) \
+            if motion.creep_cue else None
+        if creep is not None:
+            stats["static_creeping"] = stats.get("static_creeping", 0) + 1
         ry_w = static_heading(rec.ref_cloud, rec.track.cls, cam_to_ref[rec.ref], motion,
-                              moving_heads.get(rec.track.cls, []), ego, stats)
+                              moving_heads.get(rec.track.cls, []), ego, stats, creep=creep)
         rec.yaws = {t: yaw_world_to_camera(ry_w, cam_to_ref[t]) for t in rec.clouds}
 
 
 def static_heading(ref_cloud: np.ndarray, cls: str, ref_cam_to_ref: np.ndarray, motion: MotionConfig,
-                   moving_heads: Sequence[float], ego: float, stats: dict[str, float]) -> float:
+                   moving_heads: Sequence[float], ego: float, stats: dict[str, float],
+                   creep: float | None = None) -> float:
     """World heading (KITTI ry in the reference camera, radians) of a static object.
 
     The axis from its cloud (``ref_cloud`` (n,3) in the camera ``ref_cam_to_ref`` maps to the
-    reference camera); the heading by the car's shape where ``motion.static_shape_cue`` and the
-    score clear the margin, else (``resolve_static_flip``) toward the first moving heading of its
-    class on the same axis (within 30 deg), else toward the ego travel ``ego``.
+    reference camera; ``static_axis``); the heading by the car's shape where
+    ``motion.static_shape_cue`` and the score clear the margin, else (``resolve_static_flip``)
+    toward its own creep ``creep`` (world ry of ``motion.creep_heading``, None when it does not
+    creep) where that lies within 30 deg of the axis, else toward the first moving heading of its
+    class on the same axis (within 30 deg), else toward the ego travel ``ego`` (world ry).
     """
-    ry_ref = static_yaw(ref_cloud, motion.static_yaw)
+    ry_ref = static_yaw(ref_cloud, motion.static_yaw, motion.lshape_trim)
+    ry_ref = static_axis(ref_cloud, ry_ref, cls, ref_cam_to_ref, motion, creep, ego, stats)
     rear = car_rear_score(ref_cloud, ry_ref) if motion.static_shape_cue and cls == "Car" else 0.0
     if rear > motion.shape_cue_margin:
         ry_ref = G.wrap_angle(ry_ref + np.pi)
@@ -405,7 +417,7 @@ def static_heading(ref_cloud: np.ndarray, cls: str, ref_cam_to_ref: np.ndarray, 
         stats["static_heading_by_shape"] = stats.get("static_heading_by_shape", 0) + 1
     elif motion.resolve_static_flip:
         refdir = ego
-        near = [m for m in moving_heads
+        near = [m for m in ([creep] if creep is not None else []) + list(moving_heads)
                 if abs(G.wrap_angle(2 * (m - ry_w))) < 2 * np.radians(30)]  # same axis, either heading
         if near:
             refdir = near[0]
@@ -413,15 +425,37 @@ def static_heading(ref_cloud: np.ndarray, cls: str, ref_cam_to_ref: np.ndarray, 
     return ry_w
 
 
-def static_yaw(points: np.ndarray, method: str) -> float:
-    """Yaw axis (folded, the heading is resolved later) of a static object's cloud: PCA, L-shape or auto."""
+def static_axis(cloud: np.ndarray, ry_ref: float, cls: str, ref_cam_to_ref: np.ndarray, motion: MotionConfig,
+                creep: float | None, ego: float, stats: dict[str, float]) -> float:
+    """The length axis (folded KITTI ry in the cloud's camera) of a static object's ``cloud`` (n,3)
+    with the axis ``ry_ref`` from ``static_yaw``.
+
+    With ``motion.face_axis`` and a width for ``cls`` in ``motion.face_max_width``, the visible faces
+    decide (``motion.face_axis``): a side longer than the width keeps its axis, a thin face gives
+    its normal; a compact cloud, which the geometry cannot settle, takes (``axis_tie_cue``) of its
+    two axes the one nearer its own creep direction ``creep`` (world ry) when it creeps, else the
+    ego travel ``ego`` (world ry): the cue only ever chooses between the geometry's two axes, and
+    never overrides a clear side or a face. ``stats`` counts the kinds.
+    """
+    if not motion.face_axis or cls not in motion.face_max_width or len(cloud) < 3:
+        return ry_ref
+    ry, kind = face_axis(cloud, ry_ref, motion.face_max_width[cls], motion.face_max_depth_ratio)
+    stats[f"static_axis_{kind}"] = stats.get(f"static_axis_{kind}", 0) + 1
+    if kind == "ambiguous" and motion.axis_tie_cue:
+        ry = nearer_axis(ry, yaw_world_to_camera(creep if creep is not None else ego, ref_cam_to_ref))
+    return ry
+
+
+def static_yaw(points: np.ndarray, method: str, trim: float = 0.0) -> float:
+    """Yaw axis (folded, the heading is resolved later) of a static object's cloud: PCA, L-shape or auto
+    (``trim``: the L-shape rectangle's percentile, ``motion.lshape_fit``)."""
     if len(points) < 3:
         return 0.0
     if method == "pca":
         return G.pca_yaw(points)
-    ry, on_sides = lshape_yaw(points, return_fit=True)
-    if method == "lshape" or on_sides >= AUTO_LSHAPE_MIN_ON_SIDES:
-        return ry
+    fit = lshape_fit(points, trim=trim)
+    if method == "lshape" or fit.on_sides >= AUTO_LSHAPE_MIN_ON_SIDES:
+        return fit.ry
     return G.pca_yaw(points)  # "auto": a smeared cloud has no clean sides; PCA's axis is steadier there
 
 
@@ -503,7 +537,7 @@ def single_frame_baseline(frame: Frame, perception: Perception, config: PlotConf
         if len(pts) == 0:
             out.log.append(f"detection {k}: no valid depth on its mask")
             continue
-        ry = static_yaw(pts, config.motion.static_yaw)
+        ry = static_yaw(pts, config.motion.static_yaw, config.motion.lshape_trim)
         if config.motion.resolve_static_flip:
             ry = resolve_flip(ry, ego)
         cls = inst.classes[k]

@@ -32,6 +32,9 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     "object_ransac_threshold": 0.25, "object_ransac_iterations": 60, "object_yaw_only": True,
     "ego_relative_gate": 0.05, "object_min_common": 6, "moving_displacement": 2.0, "yaw_smoothing_frames": 3,
     "static_yaw": "auto", "resolve_static_flip": True, "static_shape_cue": False, "shape_cue_margin": 1.0,
+    # issue 14's static-heading fields (added after the sections; cache keys of earlier runs differ)
+    "lshape_trim": 5.0, "face_axis": True, "face_max_width": {"Car": 2.0, "Cyclist": 1.0}, "face_max_depth_ratio": 0.5,
+    "axis_tie_cue": True, "creep_cue": True, "creep_min_displacement": 0.5, "creep_min_consistency": 0.9,
     "tau": 0.5, "max_missed": 4, "min_track_length": 5, "gom_class_vote": True, "gom_merge_duplicates": True,
     "gom_relink": True, "gom_discard_incoherent": True, "merge_iou": 0.5, "merge_min_fraction": 0.5,
     "relink_distance": 2.0, "incoherent_max_size": 12.0, "incoherent_depth_jump": 0.35, "fusion": True,
