@@ -12,9 +12,18 @@ section):
     trajectory, fitted locally over +-``yaw_smoothing_frames`` frames (least-squares line through
     the world centres, oriented by time), then into each camera by Eq. 7:
     theta_t = Phi^-1(R_c^t^T Phi(theta_world)).
-    static objects: PCA major axis of the fused cloud (``_geom.pca_yaw``), in the object's reference
-    camera, taken to the world and back to each frame by Eq. 7. PCA gives an axis, not a heading:
-    with ``resolve_static_flip`` the heading is chosen to point along the heading (median over its
+    static objects: the axis of the fused cloud (``static_yaw``: PCA major axis, ``_geom.pca_yaw``,
+    or the L-shape fit ``lshape_fit``, whose rectangle sides sit at the ``lshape_trim`` percentiles),
+    in the object's reference camera, taken to the world and back to each frame by Eq. 7. With
+    ``face_axis`` (a project addition, issue 14) the visible faces then settle which of the axis
+    and its normal is the length (``face_axis``): a side longer than the class's width
+    (``face_max_width``) is the length; a thin cloud no wider than that is a back or front face,
+    across the heading, so its normal is the length; a compact cloud is ambiguous and, with
+    ``axis_tie_cue``, takes of its two axes the one nearer the object's own creep (``creep_cue``:
+    a consistent displacement under ``moving_displacement``, ``creep_heading``), else nearer the
+    ego's travel; the cue never overrides a clear side or a face. An axis is not a heading:
+    with ``resolve_static_flip`` the heading is chosen to point along the object's creep where it
+    creeps along its axis (within 30 deg), else the heading (median over its
     frames) of the first moving object of the same class whose axis is within 30 deg, else along the
     ego camera's travel (or its +z axis when it stands still). Parked cars facing the other way keep
     a 180 deg error: the IoU-based AP is blind to it, AOS is not. With ``static_shape_cue`` (off by
@@ -298,7 +307,7 @@ def lshape_fit(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed
     width) are the stray point's; trimmed sides stay on the faces. With ``trim`` > 0 the axes
     whose score is within ``LSHAPE_TIE`` of the best tie (points nearer than ``d0`` all score
     alike, so a short clean face ties over a few degrees) and the one with the least mean squared
-    distance to the sides wins.
+    distance to the sides (capped at 2 ``d0``) wins.
     Fewer than 3 finite points: ry 0, zero sizes and on_sides 0.
     """
     if not 0.0 <= trim < 50.0:
@@ -325,9 +334,10 @@ def lshape_fit(points: np.ndarray, steps: int = 90, max_points: int = 1500, seed
     score = (1.0 / np.maximum(dist, d0)).sum(1)
     if trim > 0:
         # Points closer than d0 all score the same, so a short clean face ties over a few degrees
-        # (atan(2 d0 / its length)); of the axes within LSHAPE_TIE of the best, the least-squares one.
+        # (atan(2 d0 / its length)); of the axes within LSHAPE_TIE of the best, the least-squares one,
+        # distances capped at 2 d0 so that the stray points the trim left out weigh alike on all axes.
         tied = np.flatnonzero(score >= (1.0 - LSHAPE_TIE) * score.max())
-        k = int(tied[np.argmin((dist[tied] ** 2).mean(1))])
+        k = int(tied[np.argmin((np.minimum(dist[tied], 2 * d0) ** 2).mean(1))])
     else:
         k = int(np.argmax(score))  # the published criterion as it is
     span_a, span_b = float(amax[k, 0] - amin[k, 0]), float(bmax[k, 0] - bmin[k, 0])

@@ -402,14 +402,17 @@ def static_heading(ref_cloud: np.ndarray, cls: str, ref_cam_to_ref: np.ndarray, 
 
     The axis from its cloud (``ref_cloud`` (n,3) in the camera ``ref_cam_to_ref`` maps to the
     reference camera; ``static_axis``); the heading by the car's shape where
-    ``motion.static_shape_cue`` and the score clear the margin, else (``resolve_static_flip``)
-    toward its own creep ``creep`` (world ry of ``motion.creep_heading``, None when it does not
+    ``motion.static_shape_cue`` and the score clear the margin (with ``motion.face_axis``, only
+    where a side is in view: a face or a blob has no height profile along its length), else
+    (``resolve_static_flip``) toward its own creep ``creep`` (world ry of ``motion.creep_heading``, None when it does not
     creep) where that lies within 30 deg of the axis, else toward the first moving heading of its
     class on the same axis (within 30 deg), else toward the ego travel ``ego`` (world ry).
     """
     ry_ref = static_yaw(ref_cloud, motion.static_yaw, motion.lshape_trim)
-    ry_ref = static_axis(ref_cloud, ry_ref, cls, ref_cam_to_ref, motion, creep, ego, stats)
-    rear = car_rear_score(ref_cloud, ry_ref) if motion.static_shape_cue and cls == "Car" else 0.0
+    ry_ref, kind = static_axis(ref_cloud, ry_ref, cls, ref_cam_to_ref, motion, creep, ego, stats)
+    # the shape cue reads the height profile along the length: a face or a blob shows no length
+    readable = kind in (None, "clear")
+    rear = car_rear_score(ref_cloud, ry_ref) if motion.static_shape_cue and cls == "Car" and readable else 0.0
     if rear > motion.shape_cue_margin:
         ry_ref = G.wrap_angle(ry_ref + np.pi)
     ry_w = yaw_camera_to_world(ry_ref, ref_cam_to_ref)
@@ -426,24 +429,25 @@ def static_heading(ref_cloud: np.ndarray, cls: str, ref_cam_to_ref: np.ndarray, 
 
 
 def static_axis(cloud: np.ndarray, ry_ref: float, cls: str, ref_cam_to_ref: np.ndarray, motion: MotionConfig,
-                creep: float | None, ego: float, stats: dict[str, float]) -> float:
+                creep: float | None, ego: float, stats: dict[str, float]) -> tuple[float, str | None]:
     """The length axis (folded KITTI ry in the cloud's camera) of a static object's ``cloud`` (n,3)
-    with the axis ``ry_ref`` from ``static_yaw``.
+    with the axis ``ry_ref`` from ``static_yaw``, and the kind of view (``motion.face_axis``'s
+    ``"clear"``, ``"face"`` or ``"ambiguous"``; None where the rule is off or has no width for ``cls``).
 
     With ``motion.face_axis`` and a width for ``cls`` in ``motion.face_max_width``, the visible faces
-    decide (``motion.face_axis``): a side longer than the width keeps its axis, a thin face gives
+    decide (``plot_train.plot.motion.face_axis``): a side longer than the width keeps its axis, a thin face gives
     its normal; a compact cloud, which the geometry cannot settle, takes (``axis_tie_cue``) of its
     two axes the one nearer its own creep direction ``creep`` (world ry) when it creeps, else the
     ego travel ``ego`` (world ry): the cue only ever chooses between the geometry's two axes, and
     never overrides a clear side or a face. ``stats`` counts the kinds.
     """
     if not motion.face_axis or cls not in motion.face_max_width or len(cloud) < 3:
-        return ry_ref
+        return ry_ref, None
     ry, kind = face_axis(cloud, ry_ref, motion.face_max_width[cls], motion.face_max_depth_ratio)
     stats[f"static_axis_{kind}"] = stats.get(f"static_axis_{kind}", 0) + 1
     if kind == "ambiguous" and motion.axis_tie_cue:
         ry = nearer_axis(ry, yaw_world_to_camera(creep if creep is not None else ego, ref_cam_to_ref))
-    return ry
+    return ry, kind
 
 
 def static_yaw(points: np.ndarray, method: str, trim: float = 0.0) -> float:

@@ -141,20 +141,20 @@ def test_static_axis_never_lets_the_ego_override_a_clear_side_or_a_face():
     # a car crossing in front, side-on (length along x): the ego's axis is the other one
     side = np.column_stack([rng.uniform(-2, 2, 400), rng.uniform(0.2, 1.6, 400), 14 + rng.normal(0, 0.03, 400)])
     stats = {}
-    assert axis_error(static_axis(side, 0.0, "Car", cam, motion, None, ego, stats), 0.0) < np.radians(2)
+    assert axis_error(static_axis(side, 0.0, "Car", cam, motion, None, ego, stats)[0], 0.0) < np.radians(2)
     # a car crossing seen end-on: its front face runs along z, so its normal (the heading) is along x
     front = np.column_stack([rng.normal(0, 0.05, 400), rng.uniform(0.2, 1.6, 400), 14 + rng.uniform(-0.8, 0.8, 400)])
-    assert axis_error(static_axis(front, -np.pi / 2, "Car", cam, motion, None, ego, stats), 0.0) < np.radians(2)
+    assert axis_error(static_axis(front, -np.pi / 2, "Car", cam, motion, None, ego, stats)[0], 0.0) < np.radians(2)
     # a compact blob: the geometry cannot tell, the ego picks the axis nearer its travel
     blob = np.column_stack([rng.uniform(-0.6, 0.6, 300), rng.uniform(0.2, 1.6, 300), 20 + rng.uniform(-0.5, 0.5, 300)])
-    assert axis_error(static_axis(blob, 0.05, "Car", cam, motion, None, ego, stats), ego) < np.radians(5)
+    assert axis_error(static_axis(blob, 0.05, "Car", cam, motion, None, ego, stats)[0], ego) < np.radians(5)
     # ... or its own creep where it creeps (here along x)
-    assert axis_error(static_axis(blob, 0.05, "Car", cam, motion, 0.0, ego, stats), 0.0) < np.radians(5)
+    assert axis_error(static_axis(blob, 0.05, "Car", cam, motion, 0.0, ego, stats)[0], 0.0) < np.radians(5)
     assert stats == {"static_axis_clear": 1, "static_axis_face": 1, "static_axis_ambiguous": 2}
     # classes without a width, and the switch off, keep the axis they were given
-    assert static_axis(blob, 0.05, "Pedestrian", cam, motion, None, ego, {}) == 0.05
+    assert static_axis(blob, 0.05, "Pedestrian", cam, motion, None, ego, {}) == (0.05, None)
     off = MotionConfig(face_axis=False)
-    assert static_axis(front, -np.pi / 2, "Car", cam, off, None, ego, {}) == -np.pi / 2
+    assert static_axis(front, -np.pi / 2, "Car", cam, off, None, ego, {}) == (-np.pi / 2, None)
 
 
 @settings(max_examples=40, deadline=None)
@@ -227,3 +227,43 @@ def test_static_headings_of_one_face_creeping_and_crossing_objects(heading_scene
     for errs in (on, off):
         assert axis_error(errs[2], 0.0) < np.radians(3)
         assert errs[3] < np.radians(3)
+
+
+# ---------------------------------------------------------------------------------- config
+@pytest.mark.parametrize("field,value", [("lshape_trim", 50.0), ("lshape_trim", -1.0), ("face_max_depth_ratio", 0.0),
+                                         ("creep_min_displacement", 0.0), ("creep_min_consistency", 1.5),
+                                         ("face_max_width", {"Car": 0.0})])
+def test_bad_static_axis_values_name_the_field(field, value):
+    with pytest.raises(ValueError, match=f"motion.{field}"):
+        PlotConfig.from_dict({field: value}, source="exp.yaml")
+
+
+def test_static_axis_fields_round_trip_flat_and_sectioned():
+    import json
+
+    cfg = PlotConfig.from_dict({"motion": {"face_max_width": {"Car": 2.2, "Truck": 2.7}, "lshape_trim": 3.0,
+                                           "creep_cue": False}})
+    assert cfg.motion.face_max_width == {"Car": 2.2, "Truck": 2.7}
+    flat = json.loads(json.dumps(cfg.to_dict()))
+    assert flat["face_max_width"] == {"Car": 2.2, "Truck": 2.7} and flat["lshape_trim"] == 3.0
+    assert PlotConfig.from_dict(flat) == cfg == PlotConfig.from_dict(cfg.to_section_dict())
+
+
+def test_shape_cue_waits_for_a_side_in_view():
+    # a back face whose top edge slopes through its depth (a tailgate seen slightly from above): the
+    # height profile along its normal has contrast, so car_rear_score would decide on it; it has
+    # no length in view (no hood, no roof), so with the face rule the traffic / ego rule decides
+    from plot_train.plot.pipeline import static_heading
+
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0, 0.3, 1500)
+    face = np.column_stack([rng.uniform(-0.8, 0.8, 1500), -rng.uniform(0, 1, 1500) * (0.4 + 3 * depth),
+                            15 + depth])
+    from plot_train.plot.motion import car_rear_score
+
+    motion = MotionConfig(static_shape_cue=True)
+    assert abs(car_rear_score(face, -np.pi / 2)) > motion.shape_cue_margin  # along the normal: a "decision"
+    stats = {}
+    on = static_heading(face, "Car", np.eye(4), motion, [], -np.pi / 2, stats)
+    assert "static_heading_by_shape" not in stats and stats["static_axis_face"] == 1
+    assert abs(wrap_angle(on + np.pi / 2)) < np.radians(3)  # the face's normal, toward the ego's travel

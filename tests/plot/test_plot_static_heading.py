@@ -134,5 +134,8 @@ def test_shape_cue_turns_flipped_parked_cars_around(car_world):
     flipped = np.radians(150)
     print(f"flipped: traffic rule {np.mean(plain > flipped):.1%}, shape cue {np.mean(cue > flipped):.1%}")
     assert np.mean(plain > flipped) > 0.15  # parked cars facing either way: the traffic rule alone fails
-    # 37 % -> 15 % on this small world (4 x 20 frames, 2026-12-14); tools/bench_static_heading.py: 38 % -> 6 %
+    # 37 % -> 15 % on this small world (4 x 20 frames, 2026-12-14); tools/bench_static_heading.py: 38 % -> 6 %.
+    # With the face rule (motion.face_axis, issue 14) 149 instead of 124 labels lie within 1.5 m of their
+    # parked car (one-face clouds whose axis was 90 deg off): 44 % -> 13 % (2026-12-17); the cue reads
+    # only clouds with a side in view, on a face or a blob it decided on noise (29 %).
     assert np.mean(cue > flipped) < 0.5 * np.mean(plain > flipped)
