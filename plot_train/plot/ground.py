@@ -14,7 +14,7 @@ kept when they lie at least ``GROUND_MIN_DROP`` below the camera (the road is be
 drops most facades and the sky); a seeded RANSAC over planes whose normal is within
 ``boxes.ground_max_tilt`` of the camera's up axis (a near-horizontal road: walls and parked car
 flanks are never the hypothesis), inliers within ``boxes.ground_inlier`` metres, refined by least
-squares on its inliers. With LiDAR depth the road returns are in the depth map; with monocular depth
+squares on its inliers (``plot_train.geometry.plane.fit_ground_plane``). With LiDAR depth the road returns are in the depth map; with monocular depth
 the road is the bulk of the lower image.
 """
 
@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plot_train.geometry.plane import fit_ground_plane as fit_plane
 from plot_train.plot import _geom as G
 from plot_train.plot.config import BoxConfig
 
@@ -69,46 +70,13 @@ def fit_ground_plane(depth: np.ndarray, objects: np.ndarray, K: np.ndarray, boxe
         return None
     if len(pts) > GROUND_SAMPLES:
         pts = pts[rng.choice(len(pts), GROUND_SAMPLES, replace=False)]
-    best = _ransac(pts, boxes, rng)
-    if best is None:
+    # the RANSAC with the orientation / height prior is geometry.plane's (the camera-motion ground
+    # test uses the same one); its normal points down (+y): this module's points up
+    fit = fit_plane(pts, band=boxes.ground_inlier, max_tilt_deg=boxes.ground_max_tilt, min_height=GROUND_MIN_DROP,
+                    min_points=GROUND_MIN_INLIERS, iterations=GROUND_ITERATIONS, seed=int(rng.integers(2**31)))
+    if not fit.ok:
         return None
-    inl = np.abs(pts @ best[:3] + best[3]) <= boxes.ground_inlier
-    if inl.sum() < GROUND_MIN_INLIERS:
-        return None
-    normal, offset = _least_squares_plane(pts[inl])
-    if np.degrees(np.arccos(np.clip(-normal[1], -1, 1))) > boxes.ground_max_tilt:
-        return None
-    inl = np.abs(pts @ normal + offset) <= boxes.ground_inlier
-    return GroundPlane(normal, offset, pts[inl][:, [0, 2]])
-
-
-def _ransac(pts: np.ndarray, boxes: BoxConfig, rng: np.random.Generator) -> np.ndarray | None:
-    """(4,) the near-horizontal plane (n, d) with the most inliers among seeded 3-point hypotheses."""
-    tri = pts[rng.integers(0, len(pts), (GROUND_ITERATIONS, 3))]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(n, axis=1)
-    ok = norm > 1e-9
-    n = n[ok] / norm[ok, None]
-    n *= -np.sign(n[:, 1:2] + 1e-12)  # point up (camera -y)
-    tilt = np.degrees(np.arccos(np.clip(-n[:, 1], -1, 1)))
-    keep = tilt <= boxes.ground_max_tilt
-    if not keep.any():
-        return None
-    n, p0 = n[keep], tri[ok][keep, 0]
-    d = -(n * p0).sum(1)
-    counts = (np.abs(pts @ n.T + d) <= boxes.ground_inlier).sum(0)
-    k = int(np.argmax(counts))
-    return np.concatenate([n[k], [d[k]]])
-
-
-def _least_squares_plane(pts: np.ndarray) -> tuple[np.ndarray, float]:
-    """(unit normal pointing up, offset) of the total-least-squares plane through ``pts`` (n, 3)."""
-    c = pts.mean(0)
-    _, _, vt = np.linalg.svd(pts - c, full_matrices=False)
-    n = vt[-1]
-    if n[1] > 0:
-        n = -n
-    return n, float(-n @ c)
+    return GroundPlane(-fit.normal, float(fit.height), pts[fit.inliers][:, [0, 2]])
 
 
 def frame_ground_planes(depths: np.ndarray, instances, K: np.ndarray, boxes: BoxConfig,
