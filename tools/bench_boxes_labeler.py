@@ -73,7 +73,8 @@ def main() -> None:
 
     work = Path(args.work)
     world = work / "world"
-    if not (world / "world.json").is_file():
+    from plot_train.data.synthetic.writer import world_is_complete
+    if not world_is_complete(world):
         from plot_train.cli import main as cli
 
         cli(["synth", "--out", str(world), "--sequences", str(args.sequences), "--frames", str(args.frames),

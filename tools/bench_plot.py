@@ -28,7 +28,8 @@ warnings.filterwarnings("ignore", category=RuntimeWarning)
 
 
 def synth(out: Path, seed: int, sequences: int, frames: int, res, objects: int) -> Path:
-    if (out / "world.json").is_file():
+    from plot_train.data.synthetic.writer import world_is_complete
+    if world_is_complete(out):
         return out
     from plot_train.cli import main
 

@@ -121,7 +121,8 @@ def main() -> int:
 
     work = args.keep or Path(tempfile.mkdtemp(prefix="bench_ray_"))
     world = work / "world"
-    if not (world / "world.json").is_file():
+    from plot_train.data.synthetic.writer import world_is_complete
+    if not world_is_complete(world):
         write_world(world, sequences=args.sequences, seed=11, log=None,
                     config=WorldConfig(width=args.resolution[0], height=args.resolution[1], frames=args.frames,
                                        n_objects=10, threads=1))

@@ -90,7 +90,8 @@ def main() -> None:
     totals: dict[str, np.ndarray] = {}
     for seed in args.seeds:
         world = Path(args.work) / f"world_{seed}"
-        if not (world / "world.json").is_file():
+        from plot_train.data.synthetic.writer import world_is_complete
+        if not world_is_complete(world):
             cli(["synth", "--out", str(world), "--sequences", "8", "--frames", "42", "--seed", str(seed),
                  "--resolution", "621", "188", "--objects", "14", "--scene", "classic"])
         for preset in args.presets:

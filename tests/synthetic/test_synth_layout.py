@@ -116,3 +116,26 @@ def test_frame_figure_writes_a_png(small_world, tmp_path):
 
     out = frame_figure(small_world, "0000", -1, tmp_path / "f.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_an_interrupted_world_is_not_taken_for_a_finished_one(tmp_path, monkeypatch):
+    """world.json is written first (it marks the folder as a synthetic world) but says "complete"
+    only once the object layout is written: a run killed mid-way leaves world_is_complete False,
+    and a rerun into the same folder finishes it."""
+    from plot_train.data.synthetic import writer
+    from plot_train.data.synthetic.writer import world_is_complete
+
+    cfg = WorldConfig(width=160, height=48, frames=4, n_objects=2)
+    assert not world_is_complete(tmp_path / "w")
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(writer, "write_object_layout", killed)
+    with pytest.raises(KeyboardInterrupt):
+        write_world(tmp_path / "w", sequences=1, seed=3, config=cfg, log=None)
+    assert (tmp_path / "w" / "world.json").is_file() and not world_is_complete(tmp_path / "w")
+    monkeypatch.undo()
+    write_world(tmp_path / "w", sequences=1, seed=3, config=cfg, log=None)
+    assert world_is_complete(tmp_path / "w")
+    assert list_sequences(tmp_path / "w") == ["0000"]

@@ -240,6 +240,17 @@ def _prepare_out(out: Path) -> None:
             shutil.rmtree(out / sub)
 
 
+def world_is_complete(out: str | Path) -> bool:
+    """True when ``out`` holds a synthetic world whose writing finished (``world.json`` says
+    ``"complete": true``); False for a missing, foreign, unreadable or interrupted one."""
+    import json
+
+    try:
+        return json.loads((Path(out) / "world.json").read_text()).get("complete") is True
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConfig, log=print,
                 replay: tuple[str | Path, list[str]] | None = None, replay_frames: int | None = None) -> dict:
     """Generate, render and write ``sequences`` sequences and the object layout under ``out``.
@@ -258,12 +269,15 @@ def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConf
     else:
         names = [str(n) for n in replay[1]]
         seeds = [sequence_seed(seed, i) for i in range(len(names))]
-    atomic_write_json(out / "world.json", {
+    header = {
         "seed": int(seed), "config": config.to_dict(),
         "sequences": {n: s for n, s in zip(names, seeds)},
         "replay": None if replay is None else {"tracking_dir": str(replay[0]), "sequences": names},
         "layout": LAYOUT_TAG,
-    })
+    }
+    # world.json marks the folder as ours at once (so a rerun may clear it); "complete" only at the end,
+    # so an interrupted run is never mistaken for a finished world (world_is_complete)
+    atomic_write_json(out / "world.json", {**header, "complete": False})
     summaries = []
     t0 = time.perf_counter()
     for name, s in zip(names, seeds):
@@ -279,6 +293,7 @@ def write_world(out: str | Path, *, sequences: int, seed: int, config: WorldConf
             log(f"sequence {name}: {summ.frames} frames, {summ.objects} objects, {summ.labels} labels, "
                 f"render {summ.seconds_render / max(summ.frames, 1) * 1000:.0f} ms/frame")
     obj = write_object_layout(out, names, config, seed)
+    atomic_write_json(out / "world.json", {**header, "complete": True})
     if log:
         log(f"object layout: {obj['keyframes']} keyframes ({obj['train']} train / {obj['val']} val); "
             f"total {time.perf_counter() - t0:.1f} s -> {out}")
