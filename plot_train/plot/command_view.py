@@ -18,10 +18,12 @@ Not written by a label run, so not in its view: instance masks, depth maps, and 
 with a segmenter (``plot-train label --rerun`` records those live). For kitti-object runs only the
 keyframe's labels are written, so only the keyframe has boxes.
 
-A PLY cloud is in the camera of its track's fusion reference frame, which the run does not write:
-the cloud is placed with the pose of the frame t where it best meets its track's box (the distance
+A PLY cloud is in the camera of its track's fusion reference frame, which the run writes in the
+window marker ("cloud_refs": track id -> window index). Runs from before that key are placed by
+inference: with the pose of the frame t where the cloud best meets its track's box (the distance
 between the cloud's median moved by cam_to_ref[t] and the box centre of frame t, or of the nearest
-frame with a box, in the reference frame; exact where the box was fitted to that cloud).
+frame with a box, in the reference frame; exact where the box was fitted to that cloud, ambiguous
+once projected boxes fill the frames without a detection).
 """
 
 from __future__ import annotations
@@ -125,7 +127,8 @@ def record_from_run(run_dir: Path, job, marker: Path, data: Path):
         name=job.name, sequence=window.sequence, frame_names=[f"{f.key[1]:06d}" for f in window.frames],
         K=np.asarray(window.frames[0].K, np.float64), cam_to_ref=cam_to_ref, images=[f.image for f in window.frames],
         objects=objects, track_ids=track_ids, motion=motion, flags=flags, truth=truth_for_window(data, window, key),
-        clouds=read_clouds(run_dir / "clouds", job.name, objects, track_ids, cam_to_ref), tracks=tracks,
+        clouds=read_clouds(run_dir / "clouds", job.name, objects, track_ids, cam_to_ref,
+                           {int(k): int(v) for k, v in info.get("cloud_refs", {}).items()}), tracks=tracks,
         background=np.arange(tracks.tracks.shape[1]) if tracks is not None else None,
         keyframe=window.keyframe, log=list(info.get("log", [])))
 
@@ -163,8 +166,10 @@ def read_tracks(path: Path, frames: int):
     return tracks
 
 
-def read_clouds(folder: Path, window: str, objects, track_ids, cam_to_ref) -> dict[int, tuple[int, np.ndarray]]:
-    """Track id -> (placed reference index, points) of a window's PLY clouds (module docstring on placement)."""
+def read_clouds(folder: Path, window: str, objects, track_ids, cam_to_ref,
+                refs: dict[int, int] | None = None) -> dict[int, tuple[int, np.ndarray]]:
+    """Track id -> (reference index, points) of a window's PLY clouds: the index the run wrote in the
+    window marker (``refs``, "cloud_refs"), else inferred from the boxes (module docstring on placement)."""
     if not folder.is_dir():
         return {}
     import open3d as o3d
@@ -177,7 +182,9 @@ def read_clouds(folder: Path, window: str, objects, track_ids, cam_to_ref) -> di
             continue
         tid = int(m.group(1))
         points = np.asarray(o3d.io.read_point_cloud(str(path)).points, np.float64)
-        ref = cloud_reference(points, tid, objects, track_ids, cam_to_ref)
+        ref = (refs or {}).get(tid)
+        if ref is None or not 0 <= ref < len(cam_to_ref):
+            ref = cloud_reference(points, tid, objects, track_ids, cam_to_ref)
         if ref is not None:
             out[tid] = (ref, points)
     return out

@@ -129,6 +129,8 @@ class KittiFolderStore:
         atomic_write_json(self.marker(task), {
             "window": task.name, "frames": list(task.frame_names), "cam_to_ref": labels.cam_to_ref,
             "link_to_previous": labeled.link_to_previous, "n_tracks": len(labels.tracks), "log": labels.log,
+            # the window index whose camera each track's fused cloud (clouds/<window>_tNNN.ply) is in
+            "cloud_refs": {str(tr.track_id): int(tr.ref) for tr in labels.tracks},
             "stats": labels.stats, "objects": written})
         return written
 
