@@ -4,9 +4,11 @@
 2. label it with PLOT: simulated segmenter and depth (``default`` preset, as bad as the real
    models), the real OpenCV DIS flow tracker;
 3. train the small CPU detector on those labels (Lightning);
-4. the standalone comparison: raw PLOT labels vs the trained detector on the validation frames.
+4. the standalone comparison: raw PLOT labels vs the trained detector on the validation frames,
+   and the verdict: does the detector beat its raw labels at AP_3D@0.5 Moderate (Car, R40)?
 
-Every number it prints is computed in that run. ``--quick`` runs a smaller world and a few epochs.
+Every number it prints is computed in that run, the verdict too (from the two APs, never assumed).
+``--quick`` runs a smaller world and a few epochs. The spread over seeds: docs/RESULTS.md.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a smaller world: a 1-3 minute smoke run (its detector has too little data to find much)")
     parser.add_argument("--config", default=None, help="demo YAML (default configs/demo.yaml)")
     parser.add_argument("--max-epochs", type=int, default=None, help="override the training epochs")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="the detector's seed (initialisation and data order; the labels stay the same)")
 
 
 def default_config_path():
@@ -43,6 +47,10 @@ def _demo_config(args: argparse.Namespace, out):
     world = cfg.world.quick if args.quick else cfg.world.full
     cfg = replace(cfg, "data", root=str(out / "world" / "object" / "training"))
     cfg = replace(cfg, "pseudo", cache=str(out / "label_cache"))
+    if args.seed is not None:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, seed=int(args.seed))
     epochs = args.max_epochs or (cfg.world.quick_epochs if args.quick else None)
     if epochs:
         cfg = replace(cfg, "trainer", max_epochs=epochs, check_val_every_n_epoch=max(1, epochs))
@@ -75,6 +83,22 @@ def _write_world(world_dir, world, report) -> None:
           obj["val"]]]))
 
 
+def verdict(numbers: dict) -> str:
+    """One sentence computed from the standalone JSON: trained vs raw Car AP_3D Moderate at 0.5
+    (the claim) and 0.3."""
+    from plot_train.train.standalone import beats_raw
+
+    parts = []
+    for iou in ("0.5", "0.3"):
+        v = beats_raw(numbers, "Car", iou)
+        if v["raw"] is None or v["trained"] is None:
+            parts.append(f"AP_3D@{iou} Mod.: not measured")
+            continue
+        word = "beats" if v["beats"] else "does NOT beat"
+        parts.append(f"AP_3D@{iou} Mod. {v['trained']:.2f} vs raw {v['raw']:.2f}: the detector {word} its raw labels")
+    return "verdict (Car, R40): " + "; ".join(parts)
+
+
 def run(args: argparse.Namespace) -> int:
     import logging
     import time
@@ -100,9 +124,14 @@ def run(args: argparse.Namespace) -> int:
     print("[2/4] PLOT labels (sim segmenter + depth, OpenCV flow tracker), [3/4] detector training, "
           "[4/4] raw labels vs trained detector on the validation frames")
     result = run_standalone(cfg, out, report=report)
+    line = verdict(result["numbers"])
+    report.add("Verdict", line + "\n\nThe spread of this comparison over seeds and thread counts: "
+               "docs/RESULTS.md, section 'The demo over seeds'.")
     report.write()
     print()
     print(result["table"])
+    print()
+    print(line)
     print(f"\nreport: {out / 'report.md'}   BEV figure: {result['figure']}")
     print(f"demo finished in {time.perf_counter() - t_start:.0f} s")
     return 0

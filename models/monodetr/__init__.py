@@ -4,7 +4,8 @@ Imports only torch / torchvision / numpy / scipy, runs on CPU or GPU. Pieces:
 ``config`` (validated dataclasses), ``backbone`` (ResNet, 4 levels), ``position_encoding``,
 ``depth_predictor`` (LID depth bins, depth embeddings), ``deformable_attention`` (grid_sample,
 optional fused kernel), ``transformer`` (deformable encoder, depth-aware decoder, box refinement,
-Group-DETR), ``heads``, ``matcher``, ``losses``, ``box_coder`` (encodings), ``decode``, ``calib``.
+Group-DETR), ``heads``, ``matcher``, ``losses``, ``box_coder`` (encodings), ``decode``, ``calib``,
+``diagnostics`` (per-branch depth errors).
 
 Typical use::
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 from .box_coder import BoxEncoding, DepthBins, EncodedBoxes, HeadingCoder, decode_boxes, encode_boxes
 from .config import MonoDETRConfig, config_from_dict
 from .decode import Detections, decode_detections
+from .diagnostics import matched_depth_errors, summarise_depth_errors
 from .losses import LossOutput, SetCriterion
 from .model import LayerPrediction, MonoDETR, MonoDETROutput, build_model, count_parameters
 
@@ -37,4 +39,5 @@ __all__ = [
     "BoxEncoding", "DepthBins", "Detections", "EncodedBoxes", "HeadingCoder", "LayerPrediction", "LossOutput",
     "MonoDETR", "MonoDETRConfig", "MonoDETROutput", "SetCriterion", "build_criterion", "build_model",
     "config_from_dict", "count_parameters", "decode_boxes", "decode_detections", "encode_boxes",
+    "matched_depth_errors", "summarise_depth_errors",
 ]

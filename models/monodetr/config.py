@@ -38,11 +38,25 @@ class BackboneConfig:
 
 @dataclass(frozen=True)
 class DepthConfig:
-    """Depth bins: linear-increasing discretisation (LID), ``num_bins`` + 1 out-of-range bin."""
+    """Depth bins: linear-increasing discretisation (LID), ``num_bins`` + 1 out-of-range bin, and how
+    the depth map is read at an object's projected 3D centre.
+
+    ``align_corners``: ``grid_sample``'s flag when the decoder samples the stride-16 weighted depth
+    map. The official model passes True (``monodetr.py``, ``depth_map = F.grid_sample(...,
+    align_corners=True)``), which puts normalised coordinate 0 / 1 on the *centres* of the first / last
+    map pixels; False puts them on the map's outer edges, the convention of the box targets
+    (image fraction x sits at map pixel x * W16 - 0.5), so it reads the pixel under the centre.
+    ``sample_in_range``: the value read at object centres is the softmax expectation over the
+    in-range bins only (renormalised), not over all bins with the out-of-range bin counted at
+    ``depth_max`` (official: all bins). An object centre is never out of range, and a map that still
+    puts mass on the background bin there otherwise reads up to 60 m.
+    """
 
     num_bins: int = 80
     depth_min: float = 1e-3
     depth_max: float = 60.0
+    align_corners: bool = True
+    sample_in_range: bool = False
 
 
 @dataclass(frozen=True)
@@ -62,6 +76,11 @@ class LossConfig:
     depth_map_fg_weight: float = 13.0
     depth_map_bg_weight: float = 1.0
     aux_loss: bool = True
+    # Weight of a Laplacian loss on each depth estimate alone (direct, geometric, depth map at the
+    # centre), next to the official one on their mean. 0 = official: only the mean is supervised
+    # (``monodetr.py`` loss_depths reads pred_depth = the mean), so one branch can drift while
+    # another cancels it; the map is still trained per pixel by the depth-map loss.
+    depth_branch_weight: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -102,6 +121,9 @@ class MonoDETRConfig:
     depth_encoder_layers: int = 1
     # Initial (h, w, l) metres of the dims head: MonoDETR's cls_mean_size for Car (kitti_dataset.py).
     dims_prior: tuple[float, float, float] = (1.526, 1.629, 3.883)
+    # Initial direct depth (metres): the depth head's bias so that 1 / sigmoid(b) - 1 = this, i.e.
+    # b = -ln(depth). None = official (PyTorch's default init, ~1 m at the start).
+    direct_depth_prior: float | None = None
     use_cuda_kernel: bool = True
     backbone: BackboneConfig = field(default_factory=BackboneConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
@@ -120,6 +142,8 @@ class MonoDETRConfig:
         if self.num_feature_levels != 4:
             raise ValueError("model.num_feature_levels must be 4 (strides 8/16/32/64); got "
                              f"{self.num_feature_levels}")
+        if self.direct_depth_prior is not None and self.direct_depth_prior <= 0:
+            raise ValueError(f"model.direct_depth_prior must be > 0 metres or null, got {self.direct_depth_prior}")
         for name in ("enc_layers", "dec_layers", "num_queries", "group_num", "num_classes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"model.{name} must be >= 1, got {getattr(self, name)}")

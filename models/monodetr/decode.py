@@ -15,8 +15,8 @@ from .model import MonoDETROutput
 class Detections:
     """N detections of one image (every field has length N along dim 0).
 
-    labels (N,) class ids; scores (N,) in [0, 1]: class probability times the depth confidence
-    min(1, exp(-log_std)); class_scores (N,) the class probability alone; boxes2d (N, 4) XYXY
+    labels (N,) class ids; scores (N,) >= 0: class probability times the depth confidence
+    exp(-log_std) (above 1 where the predicted Laplacian scale is under 1 m); class_scores (N,) the class probability alone; boxes2d (N, 4) XYXY
     pixels of the *network* image; center_uv (N, 2) projected 3D centre, network pixels;
     depth (N,) metres (rect z of the 3D centre); dims (N, 3) metres (h, w, l); alpha (N,)
     observation angle; ry (N,) yaw about +y in [-pi, pi); location (N, 3) KITTI bottom-face centre
@@ -49,8 +49,10 @@ def decode_detections(outputs: MonoDETROutput, P2: Tensor, image_size: tuple[int
     Only the first ``num_queries`` queries (Group-DETR group 0) are read, so a training-mode
     output decodes like an eval-mode one. P2 (B, 3, 4) of the network image; image_size (H, W).
     Following MonoDETR ``decode_helper.py``: top-k over queries x classes, the threshold on the
-    class probability, the score multiplied by exp(-log_std) (here capped at 1, so scores stay
-    probabilities). Centre back-projected with P2 including its translation column; ry from alpha
+    class probability, the score multiplied by exp(-log_std), uncapped as there (``decode_helper.py``:
+    ``score = score * dets[i, j, -1]``, the last column ``exp(-sigma)``): a cap at 1 would tie every
+    detection whose scale is under 1 m at its class probability and so change the ranking AP reads.
+    Centre back-projected with P2 including its translation column; ry from alpha
     through the 3D centre (ry = alpha + atan2(x, z)).
     """
     pred = outputs.final.select_queries(num_queries)
@@ -64,7 +66,7 @@ def decode_detections(outputs: MonoDETROutput, P2: Tensor, image_size: tuple[int
         q = torch.div(flat[b][keep], K, rounding_mode="floor")
         labels = flat[b][keep] % K
         cls_score = top[b][keep]
-        conf = torch.exp(-pred.depth_log_std[b, q].float()).clamp(max=1.0)
+        conf = torch.exp(-pred.depth_log_std[b, q].float())
         boxes = pred.boxes[b, q].float()
         depth = pred.depth[b, q].float()
         dims = pred.dims[b, q].float()

@@ -39,12 +39,14 @@ class EncoderLayer(nn.Module):
 
 @dataclass
 class DepthOutput:
-    """logits (B, num_bins + 1, H16, W16); weighted_depth (B, H16, W16) metres;
-    depth_embed (B, H16 * W16, C) depth-aware features (keys / values of the decoder's depth
+    """logits (B, num_bins + 1, H16, W16); weighted_depth (B, H16, W16) metres, the softmax
+    expectation over all bins (the out-of-range bin counts as depth_max); in_range_depth
+    (B, H16, W16) metres, the expectation over the in-range bins alone (renormalised); depth_embed (B, H16 * W16, C) depth-aware features (keys / values of the decoder's depth
     cross-attention); depth_pos (B, C, H16, W16) the interpolated depth positional embedding."""
 
     logits: Tensor
     weighted_depth: Tensor
+    in_range_depth: Tensor
     depth_embed: Tensor
     depth_pos: Tensor
 
@@ -91,11 +93,13 @@ class DepthPredictor(nn.Module):
         x = self.head((s8 + s16 + s32) / 3)
         logits = self.classifier(x)
         probs = logits.softmax(dim=1)
-        weighted = (probs * self.bin_values.view(1, -1, 1, 1).to(probs.dtype)).sum(1)
+        values = self.bin_values.view(1, -1, 1, 1).to(probs.dtype)
+        weighted = (probs * values).sum(1)
+        in_range = (logits[:, :-1].softmax(dim=1) * values[:, :-1]).sum(1)
         tokens = x.flatten(2).transpose(1, 2)
         pos = pos16.flatten(2).transpose(1, 2)
         for layer in self.encoder:
             tokens = layer(tokens, pos)
         depth_pos = self._interpolate_pos(weighted)
         embed = tokens + depth_pos.flatten(2).transpose(1, 2)
-        return DepthOutput(logits=logits, weighted_depth=weighted, depth_embed=embed, depth_pos=depth_pos)
+        return DepthOutput(logits=logits, weighted_depth=weighted, in_range_depth=in_range, depth_embed=embed, depth_pos=depth_pos)

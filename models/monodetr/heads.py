@@ -31,12 +31,13 @@ class LayerHeads(nn.Module):
     class: linear, bias at the focal prior p = 0.01 (-log((1 - p) / p)); box: 3-layer MLP -> 6
     (refinement delta, CENTER3D_LRTB logits); dims: 2-layer MLP -> (h, w, l) metres, the last
     bias set to ``dims_prior`` so training starts from a typical size; heading: 2-layer MLP ->
-    2 * num_heading_bins; depth: 2-layer MLP -> (direct-depth logit, log-std).
-    Sizes and the prior follow MonoDETR ``monodetr.py``.
+    2 * num_heading_bins; depth: 2-layer MLP -> (direct-depth logit, log-std), the logit's bias at
+    -ln(``direct_depth_prior``) when one is given (the direct depth is 1 / sigmoid(logit) - 1).
+    Sizes and the dims prior follow MonoDETR ``monodetr.py``.
     """
 
     def __init__(self, *, d_model: int, num_classes: int, num_heading_bins: int,
-                 dims_prior: tuple[float, float, float]) -> None:
+                 dims_prior: tuple[float, float, float], direct_depth_prior: float | None = None) -> None:
         super().__init__()
         self.cls = nn.Linear(d_model, num_classes)
         nn.init.constant_(self.cls.bias, -math.log((1 - 0.01) / 0.01))
@@ -47,13 +48,16 @@ class LayerHeads(nn.Module):
             self.dims.layers[-1].bias.copy_(torch.tensor(dims_prior))
         self.heading = MLP(d_in=d_model, d_hidden=d_model, d_out=2 * num_heading_bins, num_layers=2)
         self.depth = MLP(d_in=d_model, d_hidden=d_model, d_out=2, num_layers=2)
+        if direct_depth_prior is not None:
+            with torch.no_grad():
+                self.depth.layers[-1].bias[0] = -math.log(direct_depth_prior)
 
 
 def make_layer_heads(*, n_layers: int, d_model: int, num_classes: int, num_heading_bins: int,
-                     dims_prior: tuple[float, float, float]) -> nn.ModuleList:
+                     dims_prior: tuple[float, float, float], direct_depth_prior: float | None = None) -> nn.ModuleList:
     """``n_layers`` independent copies; the first box head's (l, r, t, b) bias is -2 (official)."""
     base = LayerHeads(d_model=d_model, num_classes=num_classes, num_heading_bins=num_heading_bins,
-                      dims_prior=dims_prior)
+                      dims_prior=dims_prior, direct_depth_prior=direct_depth_prior)
     heads = nn.ModuleList(copy.deepcopy(base) for _ in range(n_layers))
     with torch.no_grad():
         heads[0].box.layers[-1].bias[2:] = -2.0

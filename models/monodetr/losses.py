@@ -7,6 +7,10 @@ centre), ``depth`` (Laplacian aleatoric uncertainty: sqrt(2) exp(-s) |d - d*| + 
 ``dims`` (dimension-aware L1: |x - x*| / x*, rescaled to the plain L1's magnitude),
 ``heading`` (bin cross-entropy + L1 of the true bin's residual); once per image ``depth_map``
 (softmax focal loss over LID bins of a depth map drawn from the 2D boxes, foreground weight 13).
+With ``depth_branch_weight`` > 0 (not official: MonoDETR supervises the mean alone) three more
+terms per layer, ``depth_direct`` / ``depth_geo`` / ``depth_centre``: the same Laplacian loss on
+each estimate alone, with the log-scale detached (it is learnt by the mean's term), so that no
+branch can sit metres off while another cancels it in the mean.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from .matcher import hungarian_match
 from .model import LayerPrediction, MonoDETROutput
 
 TERMS = ("class", "box", "giou", "center", "depth", "dims", "heading")
+BRANCH_TERMS = {"depth_direct": "depth_direct", "depth_geo": "depth_geo", "depth_centre": "depth_map"}
+"""Per-branch depth loss name -> the LayerPrediction field it reads."""
 
 
 @dataclass
@@ -102,7 +108,7 @@ def _layer_losses(pred: LayerPrediction, targets: list[EncodedBoxes], indices: l
     if qidx.numel() == 0:
         zero = pred.boxes.sum() * 0.0 + pred.dims.sum() * 0.0 + pred.heading.sum() * 0.0 + pred.depth.sum() * 0.0 \
             + pred.depth_log_std.sum() * 0.0
-        for k in TERMS[1:]:
+        for k in TERMS[1:] + (tuple(BRANCH_TERMS) if cfg.depth_branch_weight > 0 else ()):
             out[k] = zero
         return out
     boxes = pred.boxes[bidx, qidx].float()
@@ -112,7 +118,13 @@ def _layer_losses(pred: LayerPrediction, targets: list[EncodedBoxes], indices: l
     _, giou = box_iou_and_giou(cxcylrtb_to_xyxy(boxes), cxcylrtb_to_xyxy(tboxes))
     out["giou"] = (1 - torch.diag(giou)).sum() / num_boxes
     d, s = pred.depth[bidx, qidx].float(), pred.depth_log_std[bidx, qidx].float()
-    out["depth"] = (1.4142 * torch.exp(-s) * (d - gather("depth")).abs() + s).sum() / num_boxes
+    tdepth = gather("depth")
+    out["depth"] = (1.4142 * torch.exp(-s) * (d - tdepth).abs() + s).sum() / num_boxes
+    if cfg.depth_branch_weight > 0:
+        scale = 1.4142 * torch.exp(-s.detach())
+        for name, fld in BRANCH_TERMS.items():
+            est = getattr(pred, fld)[bidx, qidx].float()
+            out[name] = (scale * (est - tdepth).abs()).sum() / num_boxes
     dims, tdims = pred.dims[bidx, qidx].float(), gather("dims")
     rel = (dims - tdims).abs() / tdims.clamp(min=1e-3)
     with torch.no_grad():  # MonoDETR dim_aware_loss.py: keep the plain L1's magnitude
@@ -137,9 +149,11 @@ class SetCriterion:
         self.num_heading_bins = num_heading_bins
         self.weights = {"class": loss.class_weight, "box": loss.box_weight, "giou": loss.giou_weight,
                         "center": loss.center_weight, "depth": loss.depth_weight, "dims": loss.dims_weight,
-                        "heading": loss.heading_weight}
+                        "heading": loss.heading_weight,
+                        **{k: loss.depth_branch_weight for k in BRANCH_TERMS}}
 
-    def _match(self, pred: LayerPrediction, targets: list[EncodedBoxes], groups: int):
+    def match(self, pred: LayerPrediction, targets: list[EncodedBoxes], groups: int):
+        """Hungarian (query, target) indices per image of one layer's predictions (the loss's matching)."""
         m = self.matcher
         return hungarian_match(logits=pred.logits.detach(), boxes=pred.boxes.detach(), targets=targets,
                                groups=groups, cost_class=m.cost_class, cost_box=m.cost_box, cost_giou=m.cost_giou,
@@ -159,7 +173,7 @@ class SetCriterion:
         if self.cfg.aux_loss:
             layers += [(f"aux{i}/", p) for i, p in enumerate(outputs.aux)]
         for prefix, pred in layers:
-            idx = self._match(pred, targets, outputs.groups)
+            idx = self.match(pred, targets, outputs.groups)
             for k, v in _layer_losses(pred, targets, idx, num_boxes, self.cfg, self.num_heading_bins).items():
                 unweighted[prefix + k] = v
         unweighted["depth_map"] = depth_map_loss(outputs.depth_logits, targets, self.bins, image_height, self.cfg)

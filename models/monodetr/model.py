@@ -24,7 +24,9 @@ class LayerPrediction:
     boxes (B, Q, 6) BoxEncoding.CENTER3D_LRTB normalised by the network image (W, H);
     dims (B, Q, 3) metres (h, w, l); heading (B, Q, 2 * bins) HeadingCoder logits then residuals
     of alpha; depth (B, Q) metres of the 3D centre: mean of the direct, geometric and depth-map
-    estimates; depth_log_std (B, Q) its Laplacian log-scale (the uncertainty).
+    estimates; depth_log_std (B, Q) its Laplacian log-scale (the uncertainty); depth_direct,
+    depth_geo, depth_map (B, Q) metres: the three estimates themselves (for their own losses and
+    for diagnostics).
     """
 
     logits: Tensor
@@ -33,6 +35,9 @@ class LayerPrediction:
     heading: Tensor
     depth: Tensor
     depth_log_std: Tensor
+    depth_direct: Tensor
+    depth_geo: Tensor
+    depth_map: Tensor
 
     def select_queries(self, n: int) -> LayerPrediction:
         """The first ``n`` queries (group 0), e.g. for inference."""
@@ -50,6 +55,17 @@ class MonoDETROutput:
     depth_logits: Tensor
     weighted_depth: Tensor
     groups: int
+
+
+def sample_at_centres(depth_map: Tensor, centres: Tensor, *, align_corners: bool) -> Tensor:
+    """Bilinear read of a (B, H, W) map (metres) at (B, Q, 2) centres given as (u, v) fractions of
+    the image (BoxEncoding.CENTER3D_LRTB's cx, cy) -> (B, Q). ``align_corners``: see
+    :class:`monodetr.config.DepthConfig` (False: fraction x reads map pixel x * W - 0.5, the
+    pixel-area convention; True: the official call's, x reads x * (W - 1)). Outside the map the
+    border pixels are read."""
+    grid = (centres * 2 - 1).unsqueeze(2)
+    return F.grid_sample(depth_map.unsqueeze(1), grid, mode="bilinear", align_corners=align_corners,
+                         padding_mode="border").squeeze(1).squeeze(-1)
 
 
 class MonoDETR(nn.Module):
@@ -76,7 +92,8 @@ class MonoDETR(nn.Module):
             enc_n_points=c.enc_n_points, dec_n_points=c.dec_n_points, use_cuda_kernel=c.use_cuda_kernel)
         self.query_embed = nn.Embedding(c.num_queries * c.group_num, 2 * c.d_model)
         self.heads = make_layer_heads(n_layers=c.dec_layers, d_model=c.d_model, num_classes=c.num_classes,
-                                      num_heading_bins=c.num_heading_bins, dims_prior=c.dims_prior)
+                                      num_heading_bins=c.num_heading_bins, dims_prior=c.dims_prior,
+                                      direct_depth_prior=c.direct_depth_prior)
         self.transformer.box_heads = nn.ModuleList(h.box for h in self.heads)
 
     def forward(self, images: Tensor, P2: Tensor) -> MonoDETROutput:
@@ -102,6 +119,7 @@ class MonoDETR(nn.Module):
         dec = self.transformer.decode(memory, shapes, query, depth.depth_embed, groups)
 
         fv = P2[:, 1, 1].unsqueeze(1)
+        sampled = depth.in_range_depth if c.depth.sample_in_range else depth.weighted_depth
         layers = []
         for i, heads in enumerate(self.heads):
             hs = dec.hidden[i]
@@ -113,12 +131,11 @@ class MonoDETR(nn.Module):
             depth_geo = dims[..., 0] / height_px * fv
             raw = heads.depth(hs)
             depth_direct = 1.0 / (raw[..., 0].sigmoid() + 1e-6) - 1.0
-            grid = (boxes[..., :2] * 2 - 1).unsqueeze(2).detach()
-            depth_map = F.grid_sample(depth.weighted_depth.unsqueeze(1), grid, mode="bilinear",
-                                      align_corners=False, padding_mode="border").squeeze(1).squeeze(-1)
+            depth_map = sample_at_centres(sampled, boxes[..., :2].detach(), align_corners=c.depth.align_corners)
             layers.append(LayerPrediction(
                 logits=heads.cls(hs), boxes=boxes, dims=dims, heading=heads.heading(hs),
-                depth=(depth_direct + depth_geo + depth_map) / 3, depth_log_std=raw[..., 1]))
+                depth=(depth_direct + depth_geo + depth_map) / 3, depth_log_std=raw[..., 1],
+                depth_direct=depth_direct, depth_geo=depth_geo, depth_map=depth_map))
         return MonoDETROutput(final=layers[-1], aux=layers[:-1], depth_logits=depth.logits,
                               weighted_depth=depth.weighted_depth, groups=groups)
 
@@ -137,4 +154,4 @@ def count_parameters(model: nn.Module) -> dict[str, int]:
     return out
 
 
-__all__ = ["LayerPrediction", "MonoDETR", "MonoDETROutput", "build_model", "count_parameters"]
+__all__ = ["LayerPrediction", "MonoDETR", "MonoDETROutput", "build_model", "count_parameters", "sample_at_centres"]

@@ -36,7 +36,8 @@ def build_module(cfg: TrainConfig):
     o = cfg.optim
     # a plain dict, not the dataclass: it is what the checkpoint's hyper-parameters keep
     return MonoDETRModule(model_config=plain_values(cfg.model.to_dict()), classes=cfg.data.classes, lr=o.lr,
-                          weight_decay=o.weight_decay, decay_rate=o.decay_rate, decay_epochs=o.decay_epochs)
+                          weight_decay=o.weight_decay, decay_rate=o.decay_rate, decay_epochs=o.decay_epochs,
+                          decay_norms=o.decay_norms)
 
 
 def build_datamodule(cfg: TrainConfig, *, train_label_source=None, predict_frames: str | Sequence[str] | None = None):

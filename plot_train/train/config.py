@@ -76,13 +76,16 @@ class AugmentConfig:
 
 @dataclass(frozen=True)
 class OptimConfig:
-    """AdamW, step decay by ``decay_rate`` at ``decay_epochs`` (MonoDETR configs/monodetr.yaml)."""
+    """AdamW, step decay by ``decay_rate`` at ``decay_epochs`` (MonoDETR configs/monodetr.yaml);
+    no weight decay on biases (official); ``decay_norms``: weight decay on the norm layers' scales
+    too (True = official; see :func:`plot_train.train.lightning_module.parameter_groups`)."""
 
     lr: float = 2e-4
     weight_decay: float = 1e-4
     decay_rate: float = 0.1
     decay_epochs: tuple[int, ...] = (125, 165)
     grad_clip: float | None = None
+    decay_norms: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "decay_epochs", tuple(int(v) for v in self.decay_epochs))

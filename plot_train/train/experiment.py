@@ -19,6 +19,8 @@ from plot_train.train.config import TrainConfig
 from plot_train.train.standalone import (
     StandaloneRow,
     bev_figure,
+    depth_errors,
+    depth_table,
     pick_frames,
     read_ground_truth,
     standalone_table,
@@ -78,11 +80,14 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
     rows = [StandaloneRow("raw PLOT labels", False, raw_res), StandaloneRow("detector trained on PLOT", True, pred_res)]
     tables = [standalone_table(rows, cls=c, iou=str(ious[-1]), with_paper=(c == "Car")) for c in classes]
     table = "\n\n".join(tables)
+    depth = {"raw PLOT labels": depth_errors(gt, raw), "detector trained on PLOT": depth_errors(gt, pred)}
+    table += "\n\n" + depth_table(depth)
     fig = bev_figure(out / "standalone_bev.png", pick_frames(gt, 4), gt, raw, pred)
     numbers = {"raw": {c: summary_numbers(raw_res, c, str(ious[-1])) for c in classes},
                "trained": {c: summary_numbers(pred_res, c, str(ious[-1])) for c in classes},
                "raw_full": raw_res.to_json(), "trained_full": pred_res.to_json(),
-               "checkpoint": str(ckpt) if ckpt else None, "val_frames": len(val_ids)}
+               "checkpoint": str(ckpt) if ckpt else None, "val_frames": len(val_ids),
+               "depth_car": {"raw": depth["raw PLOT labels"], "trained": depth["detector trained on PLOT"]}}
     atomic_write_json(out / "standalone.json", numbers)
     atomic_write_text(out / "standalone.md", table + "\n")
     report.add(f"Standalone comparison ({len(val_ids)} validation frames, R40, %)", table)

@@ -6,7 +6,15 @@ from typing import Any
 
 import lightning as L
 import torch
-from monodetr import build_criterion, build_model, config_from_dict, decode_detections
+from monodetr import (
+    build_criterion,
+    build_model,
+    config_from_dict,
+    decode_detections,
+    matched_depth_errors,
+    summarise_depth_errors,
+)
+from torch import nn
 
 from plot_train.data.kitti.objects import KittiObject
 from plot_train.train.kitti_dataset import Batch
@@ -17,14 +25,18 @@ class MonoDETRModule(L.LightningModule):
     """Training / validation / prediction of the detector.
 
     model_config: the ``model`` section (dict, validated by :func:`monodetr.config_from_dict`);
-    classes: class names in label order; optim: lr, weight_decay, decay_rate, decay_epochs.
+    classes: class names in label order; optim: lr, weight_decay, decay_rate, decay_epochs,
+    decay_norms (see :func:`parameter_groups`).
     Validation and prediction steps store KITTI objects per frame in ``self.predictions``
     (frame id -> objects of the original image), read by the AP callback and the predict command.
+    Validation also logs each depth estimate's bias and MAE on the matched queries
+    (``val/depth_bias/<mean|direct|geo|map>``, ``val/depth_mae/...``, metres) and keeps the last
+    epoch's in ``self.val_depth``.
     """
 
     def __init__(self, *, model_config: dict[str, Any], classes: tuple[str, ...], lr: float = 2e-4,
                  weight_decay: float = 1e-4, decay_rate: float = 0.1,
-                 decay_epochs: tuple[int, ...] = (125, 165)) -> None:
+                 decay_epochs: tuple[int, ...] = (125, 165), decay_norms: bool = True) -> None:
         super().__init__()
         self.save_hyperparameters()
         self.model_cfg = config_from_dict(model_config)
@@ -35,6 +47,8 @@ class MonoDETRModule(L.LightningModule):
         self.model = build_model(self.model_cfg)
         self.criterion = build_criterion(self.model_cfg)
         self.predictions: dict[str, list[KittiObject]] = {}
+        self.val_depth: dict[str, float] = {}
+        self._depth_errors: dict[str, list[torch.Tensor]] = {}
 
     def forward(self, images: torch.Tensor, P2: torch.Tensor):
         return self.model(images, P2)
@@ -61,11 +75,24 @@ class MonoDETRModule(L.LightningModule):
 
     def on_validation_epoch_start(self) -> None:
         self.predictions = {}
+        self._depth_errors = {}
 
     def validation_step(self, batch: Batch, batch_idx: int) -> None:
         out, losses = self._losses(batch)
         self.log("val/loss", losses.total, batch_size=len(batch), sync_dist=True)
         self._decode(out, batch)
+        final = out.final.select_queries(self.model_cfg.num_queries)
+        targets = [t.to(final.depth.device) for t in batch.targets]
+        errors = matched_depth_errors(final, targets, self.criterion.match(final, targets, 1))
+        for k, v in errors.items():
+            self._depth_errors.setdefault(k, []).append(v)
+
+    def on_validation_epoch_end(self) -> None:
+        if self.trainer.sanity_checking:
+            return
+        self.val_depth = summarise_depth_errors(self._depth_errors)
+        for k, v in self.val_depth.items():
+            self.log(f"val/{k}", v, rank_zero_only=True, sync_dist=False)
 
     def on_predict_epoch_start(self) -> None:
         self.predictions = {}
@@ -78,7 +105,27 @@ class MonoDETRModule(L.LightningModule):
 
     def configure_optimizers(self):
         hp = self.hparams
-        params = [p for p in self.model.parameters() if p.requires_grad]
-        opt = torch.optim.AdamW(params, lr=hp.lr, weight_decay=hp.weight_decay)
+        groups = parameter_groups(self.model, weight_decay=hp.weight_decay, decay_norms=hp.get("decay_norms", True))
+        opt = torch.optim.AdamW(groups, lr=hp.lr)
         sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(hp.decay_epochs), gamma=hp.decay_rate)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+
+
+_NORMS = (nn.GroupNorm, nn.LayerNorm, nn.modules.batchnorm._NormBase)
+
+
+def parameter_groups(model: nn.Module, *, weight_decay: float, decay_norms: bool = True) -> list[dict[str, Any]]:
+    """AdamW parameter groups: no weight decay on biases, as the official optimiser
+    (MonoDETR ``optimizer_helper.py``: every parameter with ``bias`` in its name goes to a group with
+    weight_decay 0); with ``decay_norms`` False none on the scales of GroupNorm / LayerNorm /
+    BatchNorm either (the official run decays them: they are named ``weight``). Decaying a norm's
+    scale pulls it to 0 and so shrinks the whole normalised feature, which a from-scratch model
+    with few iterations cannot afford. Frozen parameters are left out."""
+    norm_params = {id(p) for m in model.modules() if isinstance(m, _NORMS) for p in m.parameters(recurse=False)}
+    decay, no_decay = [], []
+    for name, p in model.named_parameters():
+        if not p.requires_grad:
+            continue
+        exempt = "bias" in name or (not decay_norms and id(p) in norm_params)
+        (no_decay if exempt else decay).append(p)
+    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]

@@ -19,7 +19,9 @@ class FitResult:
     """What a training run leaves: ``module`` with the last epoch's weights; ``last_checkpoint``
     (those weights on disk, None when no epoch finished) and ``best_checkpoint`` (the best
     validated epoch, None when no validation ran); ``val_ap``: the last validation's AP (R40, %)
-    keyed like ``AP3d_R40/Car/0.5/moderate`` (empty when none ran); ``seconds`` of ``trainer.fit``
+    keyed like ``AP3d_R40/Car/0.5/moderate`` (empty when none ran); ``val_depth``: the last
+    validation's depth bias / MAE per estimate (metres, ``depth_mae/direct`` ...; see
+    :class:`~plot_train.train.lightning_module.MonoDETRModule`); ``seconds`` of ``trainer.fit``
     (wall); ``is_global_zero``: this process is the one that writes reports (DDP rank 0)."""
 
     module: Any
@@ -28,6 +30,7 @@ class FitResult:
     seconds: float
     val_ap: dict[str, float] = field(default_factory=dict)
     is_global_zero: bool = True
+    val_depth: dict[str, float] = field(default_factory=dict)
 
 
 def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_from: str | Path | None = None,
@@ -65,7 +68,8 @@ def fit(cfg: TrainConfig, out_dir: str | Path, *, train_label_source=None, init_
     ap_cb = next((c for c in trainer.callbacks if isinstance(c, KittiAPCallback)), None)
     return FitResult(module=module, last_checkpoint=Path(last) if last else None,
                      best_checkpoint=Path(best) if best else None, seconds=seconds,
-                     val_ap=dict(ap_cb.last) if ap_cb else {}, is_global_zero=trainer.is_global_zero)
+                     val_ap=dict(ap_cb.last) if ap_cb else {}, is_global_zero=trainer.is_global_zero,
+                     val_depth=dict(module.val_depth))
 
 
 def predict(module, cfg: TrainConfig, frames: str | Sequence[str], *, accelerator: str = "auto",

@@ -60,6 +60,63 @@ def summary_numbers(result: KittiEvalResult, cls: str = "Car", iou: str = "0.3")
             "AP_BEV": list(result.ap(cls, "bev", float(iou), "R40"))}
 
 
+def box_iou_2d(a: np.ndarray, b: np.ndarray) -> float:
+    """IoU of two XYXY pixel boxes."""
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    inter = max(w, 0.0) * max(h, 0.0)
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return float(inter / union) if union > 0 else 0.0
+
+
+def depth_errors(gt: dict[str, list[KittiObject]], dets: dict[str, list[KittiObject]], cls: str = "Car",
+                 min_iou: float = 0.5) -> dict[str, float | int]:
+    """Depth bias and MAE (metres, rect z of the box, detection - ground truth) of the ground-truth
+    ``cls`` objects found in 2D: each one's detection of the same class with the highest 2D IoU,
+    if >= ``min_iou`` (a detection may serve several objects; this measures depth, not recall).
+    Returns ``n_gt``, ``n`` (found), ``bias`` and ``mae`` (None when none is found)."""
+    errs = []
+    n_gt = 0
+    for fid, objs in gt.items():
+        cands = [d for d in dets.get(fid, []) if d.type == cls]
+        for o in objs:
+            if o.type != cls:
+                continue
+            n_gt += 1
+            ious = [box_iou_2d(o.bbox, d.bbox) for d in cands]
+            if ious and max(ious) >= min_iou:
+                errs.append(cands[int(np.argmax(ious))].location[2] - o.location[2])
+    e = np.asarray(errs, dtype=float)
+    return {"n_gt": n_gt, "n": int(e.size), "bias": float(e.mean()) if e.size else None,
+            "mae": float(np.abs(e).mean()) if e.size else None}
+
+
+def depth_table(rows: dict[str, dict], cls: str = "Car") -> str:
+    """Markdown: one row per name of :func:`depth_errors` results (found / ground truth, bias, MAE)."""
+    lines = [f"| depth of the {cls} objects found in 2D (IoU >= 0.5) | found / ground truth | bias (m) | MAE (m) |",
+             "|---|---|---|---|"]
+    for name, r in rows.items():
+        bias = "-" if r["bias"] is None else f"{r['bias']:+.2f}"
+        mae = "-" if r["mae"] is None else f"{r['mae']:.2f}"
+        lines.append(f"| {name} | {r['n']} / {r['n_gt']} | {bias} | {mae} |")
+    return "\n".join(lines)
+
+
+def beats_raw(numbers: dict, cls: str = "Car", iou: str = "0.5") -> dict:
+    """Does the trained detector beat the raw labels at AP_3D@``iou`` Moderate (R40)? From the
+    JSON of :func:`plot_train.train.experiment.run_standalone` (``raw_full`` / ``trained_full``,
+    the evaluate command's layout). Returns ``raw``, ``trained`` (%, None when missing) and
+    ``beats`` (True only when both exist and trained > raw)."""
+    def moderate(full):
+        try:
+            return full[cls]["3d"]["R40"][iou][1]
+        except (KeyError, IndexError, TypeError):
+            return None
+
+    raw, trained = moderate(numbers.get("raw_full")), moderate(numbers.get("trained_full"))
+    return {"raw": raw, "trained": trained, "beats": raw is not None and trained is not None and trained > raw}
+
+
 def _bev_boxes(ax, objs: list[KittiObject], color: str, style: str, label: str, classes: tuple[str, ...]) -> None:
     from plot_train.geometry.boxes import bev_corners
 

@@ -81,7 +81,7 @@ def test_empty_targets_nan_free(model):
     assert len(det) == min(50, cfg.num_queries * 3)
     for f in ("scores", "location", "dims", "ry", "boxes2d"):
         assert torch.isfinite(getattr(det, f)).all()
-    assert (det.scores <= 1).all() and (det.scores >= 0).all()
+    assert (det.scores >= 0).all() and ((det.class_scores <= 1) & (det.class_scores >= 0)).all()
 
 
 def test_decode_threshold_drops_low_scores(model):

@@ -1,0 +1,211 @@
+"""The small recipe's mechanisms (issue 17 item 4), each pinned on a constructed example:
+per-branch depth supervision, the depth map read at object centres, decode's ranking, the
+optimiser's parameter groups, the direct-depth prior, and the depth bias / MAE figures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from monodetr import (
+    DepthBins,
+    EncodedBoxes,
+    HeadingCoder,
+    LayerPrediction,
+    MonoDETROutput,
+    build_model,
+    config_from_dict,
+)
+from monodetr.config import LossConfig
+from monodetr.decode import decode_detections
+from monodetr.depth_predictor import DepthPredictor
+from monodetr.diagnostics import matched_depth_errors, summarise_depth_errors
+from monodetr.heads import LayerHeads
+from monodetr.losses import BRANCH_TERMS, _layer_losses
+from monodetr.model import sample_at_centres
+
+from plot_train.data.kitti.objects import KittiObject
+from plot_train.train.lightning_module import parameter_groups
+from plot_train.train.standalone import beats_raw, depth_errors
+from tests.detector.conftest import TINY_MODEL
+
+
+def _prediction(Q: int, depth_direct, depth_geo, depth_map, log_std=0.0) -> LayerPrediction:
+    """One image, Q queries, each depth branch a leaf tensor that records its own gradient."""
+    leaf = [torch.tensor([v], dtype=torch.float32).view(1, Q).clone().requires_grad_(True)
+            for v in (depth_direct, depth_geo, depth_map)]
+    d, g, m = leaf
+    boxes = torch.tensor([[[0.5, 0.5, 0.1, 0.1, 0.1, 0.1]]]).expand(1, Q, 6).clone()
+    return LayerPrediction(logits=torch.zeros(1, Q, 3), boxes=boxes, dims=torch.ones(1, Q, 3),
+                           heading=torch.zeros(1, Q, 24), depth=(d + g + m) / 3,
+                           depth_log_std=torch.full((1, Q), float(log_std)), depth_direct=d, depth_geo=g,
+                           depth_map=m)
+
+
+def _target(depth: float) -> EncodedBoxes:
+    return EncodedBoxes(labels=torch.tensor([0]), boxes=torch.tensor([[0.5, 0.5, 0.1, 0.1, 0.1, 0.1]]),
+                        depth=torch.tensor([depth]), dims=torch.ones(1, 3), heading_bin=torch.tensor([0]),
+                        heading_res=torch.tensor([0.0]), boxes2d_px=torch.tensor([[10.0, 10.0, 20.0, 20.0]]))
+
+
+def test_each_depth_branch_gets_its_own_gradient():
+    """Direct 2 m under, geometric 1 m over, map 30 m over a 20 m target: the mean (~29.7/3 + ...) is
+    not what trains each branch; each branch term pulls its own estimate toward the target,
+    sqrt(2) exp(-s) sign(error) per box, whatever the other two do."""
+    pred = _prediction(1, 18.0, 21.0, 50.0, log_std=0.5)
+    idx = [(torch.tensor([0]), torch.tensor([0]))]
+    out = _layer_losses(pred, [_target(20.0)], idx, 1.0, LossConfig(depth_branch_weight=1.0), 12)
+    assert set(BRANCH_TERMS) <= set(out)
+    scale = math.sqrt(2) * math.exp(-0.5)
+    for name, fld, sign in (("depth_direct", "depth_direct", -1), ("depth_geo", "depth_geo", 1),
+                            ("depth_centre", "depth_map", 1)):
+        grads = torch.autograd.grad(out[name], [pred.depth_direct, pred.depth_geo, pred.depth_map],
+                                    allow_unused=True, retain_graph=True)
+        own = {"depth_direct": 0, "depth_geo": 1, "depth_map": 2}[fld]
+        assert grads[own].item() == pytest.approx(sign * scale, rel=1e-4)
+        assert all(g is None or g.abs().item() == 0 for i, g in enumerate(grads) if i != own)
+    assert out["depth_direct"].item() == pytest.approx(scale * 2.0, rel=1e-4)
+
+
+def test_official_loss_supervises_the_mean_only():
+    """Weight 0 (official): no branch terms; a direct branch 10 m under and a map 10 m over a 20 m
+    target cancel in the mean, and the mean's loss gives the two the same gradient (1/3 each)."""
+    pred = _prediction(1, 10.0, 20.0, 30.0)
+    idx = [(torch.tensor([0]), torch.tensor([0]))]
+    out = _layer_losses(pred, [_target(20.0)], idx, 1.0, LossConfig(), 12)
+    assert not set(BRANCH_TERMS) & set(out)
+    assert out["depth"].item() == pytest.approx(0.0, abs=1e-4)  # |mean - 20| = 0, s = 0
+
+
+def test_depth_map_is_read_at_the_pixel_under_the_centre():
+    """A 4 x 8 map whose pixel (r, c) holds 10 r + c: the centre of pixel (r, c), at image fraction
+    ((c + 0.5) / 8, (r + 0.5) / 4), reads exactly 10 r + c with align_corners False; the official
+    True reads a point up to half a pixel away (not the pixel's value except at the middle)."""
+    H, W = 4, 8
+    m = (10 * torch.arange(H)[:, None] + torch.arange(W)[None, :]).float()[None]
+    rr, cc = torch.meshgrid(torch.arange(H), torch.arange(W), indexing="ij")
+    centres = torch.stack([(cc.flatten() + 0.5) / W, (rr.flatten() + 0.5) / H], -1)[None].float()
+    exact = sample_at_centres(m, centres, align_corners=False)
+    assert torch.allclose(exact, m.flatten()[None], atol=1e-5)
+    official = sample_at_centres(m, centres, align_corners=True)
+    assert (official - m.flatten()[None]).abs().max() > 0.4
+
+
+def test_in_range_depth_ignores_the_out_of_range_bin():
+    """Logits with 90 % of the mass on the out-of-range bin and the rest on bin 20: the weighted
+    depth is pulled toward 60 m, the in-range expectation is bin 20's value exactly."""
+    bins = DepthBins(num_bins=80, depth_min=1e-3, depth_max=60.0)
+    dp = DepthPredictor(d_model=32, bins=bins, nheads=4, dim_feedforward=64, dropout=0.0, num_layers=1)
+    with torch.no_grad():
+        dp.classifier.weight.zero_()
+        dp.classifier.bias.fill_(-50.0)
+        dp.classifier.bias[80] = math.log(0.9)
+        dp.classifier.bias[20] = math.log(0.1)
+    feats = [torch.randn(1, 32, 8, 16), torch.randn(1, 32, 4, 8), torch.randn(1, 32, 2, 4)]
+    out = dp(feats, torch.zeros(1, 32, 4, 8))
+    v = bins.values()
+    assert torch.allclose(out.in_range_depth, torch.full((1, 4, 8), float(v[20])), atol=1e-4)
+    assert torch.allclose(out.weighted_depth, torch.full((1, 4, 8), float(0.9 * 60 + 0.1 * v[20])), atol=1e-3)
+
+
+def test_model_samples_the_in_range_map_when_asked():
+    torch.manual_seed(0)
+    cfg = config_from_dict({**TINY_MODEL, "depth": {"sample_in_range": True, "align_corners": False}})
+    m = build_model(cfg).eval()
+    P2 = torch.tensor([[[100.0, 0, 64, 0], [0, 100.0, 32, 0], [0, 0, 1, 0]]])
+    with torch.no_grad():
+        out = m(torch.zeros(1, 3, 64, 128), P2)
+        # the same read by hand from the in-range map at the final boxes' centres
+        srcs = m.input_proj(m.backbone(torch.zeros(1, 3, 64, 128)))
+        dep = m.depth_predictor(srcs[:3], m.position(srcs[1]))
+    want = sample_at_centres(dep.in_range_depth, out.final.boxes[..., :2], align_corners=False)
+    assert torch.allclose(out.final.depth_map, want, atol=1e-4)
+    assert (out.final.depth_map < cfg.depth.depth_max).all()
+
+
+def _output(class_logit: list[float], log_std: list[float]) -> MonoDETROutput:
+    Q = len(class_logit)
+    logits = torch.full((1, Q, 3), -20.0)
+    logits[0, :, 0] = torch.tensor(class_logit)
+    d = torch.full((1, Q), 20.0)
+    boxes = torch.tensor([[0.5, 0.5, 0.1, 0.1, 0.1, 0.1]]).expand(1, Q, 6).clone()
+    final = LayerPrediction(logits=logits, boxes=boxes, dims=torch.ones(1, Q, 3), heading=torch.zeros(1, Q, 24),
+                            depth=d, depth_log_std=torch.tensor([log_std]), depth_direct=d, depth_geo=d, depth_map=d)
+    return MonoDETROutput(final=final, aux=[], depth_logits=torch.zeros(1, 81, 4, 8),
+                          weighted_depth=torch.zeros(1, 4, 8), groups=1)
+
+
+def test_decode_ranks_by_class_probability_times_depth_confidence():
+    """Class probability 0.6 with log-std -1 (score 0.6 e = 1.63) against 0.5 with log-std -2
+    (0.5 e^2 = 3.69): the official product ranks the second first; a cap at 1 would tie both at
+    their class probabilities and rank the first first."""
+    p = [0.6, 0.5]
+    out = _output([math.log(v / (1 - v)) for v in p], [-1.0, -2.0])
+    P2 = torch.tensor([[[100.0, 0, 64, 0], [0, 100.0, 32, 0], [0, 0, 1, 0]]])
+    det = decode_detections(out, P2, (64, 128), num_queries=2, heading=HeadingCoder(), threshold=0.2)[0]
+    assert det.scores.tolist() == pytest.approx([0.6 * math.e, 0.5 * math.e ** 2], rel=1e-5)
+    assert det.class_scores.tolist() == pytest.approx(p, rel=1e-5)
+    assert det.scores[1] > det.scores[0]  # the ranking AP reads
+
+
+def test_no_weight_decay_on_biases_and_optionally_on_norms():
+    torch.manual_seed(0)
+    m = build_model(config_from_dict(TINY_MODEL))
+    names = {id(p): n for n, p in m.named_parameters()}
+    norm_ids = {id(p) for mod in m.modules() if isinstance(mod, (torch.nn.GroupNorm, torch.nn.LayerNorm))
+                for p in mod.parameters(recurse=False)}
+    assert norm_ids
+    for decay_norms in (True, False):
+        decay, no_decay = parameter_groups(m, weight_decay=1e-4, decay_norms=decay_norms)
+        assert decay["weight_decay"] == 1e-4 and no_decay["weight_decay"] == 0.0
+        d = {id(p) for p in decay["params"]}
+        nd = {id(p) for p in no_decay["params"]}
+        assert not d & nd and d | nd == set(names)  # every parameter once
+        assert not any("bias" in names[i] for i in d)  # official: biases never decay
+        norm_scales = {i for i in norm_ids if "bias" not in names[i]}
+        assert (norm_scales <= nd) == (not decay_norms) and (norm_scales <= d) == decay_norms
+
+
+def test_direct_depth_prior_sets_the_starting_depth():
+    h = LayerHeads(d_model=32, num_classes=3, num_heading_bins=12, dims_prior=(1.5, 1.6, 3.9), direct_depth_prior=20.0)
+    b = h.depth.layers[-1].bias[0]
+    assert (1 / torch.sigmoid(b) - 1).item() == pytest.approx(20.0, rel=1e-5)
+    with pytest.raises(ValueError, match="direct_depth_prior"):
+        config_from_dict({"direct_depth_prior": 0.0})
+
+
+def test_matched_depth_errors_per_branch():
+    pred = _prediction(2, [18.0, 5.0], [21.0, 5.0], [50.0, 5.0])
+    idx = [(torch.tensor([0]), torch.tensor([0]))]
+    e = matched_depth_errors(pred, [_target(20.0)], idx)
+    assert e["direct"].tolist() == pytest.approx([-2.0])
+    assert e["geo"].tolist() == pytest.approx([1.0])
+    assert e["map"].tolist() == pytest.approx([30.0])
+    assert e["mean"].tolist() == pytest.approx([(18 + 21 + 50) / 3 - 20])
+    s = summarise_depth_errors({k: [v, -v] for k, v in e.items()})
+    assert s["depth_n"] == 2 and s["depth_bias/map"] == pytest.approx(0.0) and s["depth_mae/map"] == pytest.approx(30.0)
+
+
+def _car(z: float, bbox, score=None) -> KittiObject:
+    return KittiObject(type="Car", truncated=0.0, occluded=0, alpha=0.0, bbox=np.array(bbox, float),
+                       dims=np.array([1.5, 1.6, 3.9]), location=np.array([0.0, 1.6, z]), ry=0.0, score=score)
+
+
+def test_depth_errors_match_in_2d_and_measure_z():
+    gt = {"a": [_car(10.0, [0, 0, 100, 100]), _car(30.0, [200, 0, 240, 40])], "b": [_car(20.0, [0, 0, 50, 50])]}
+    det = {"a": [_car(12.0, [5, 5, 100, 100]), _car(99.0, [400, 0, 440, 40])], "b": [_car(19.0, [0, 0, 50, 50])]}
+    r = depth_errors(gt, det)
+    assert (r["n_gt"], r["n"]) == (3, 2)  # the 30 m car has no detection overlapping it
+    assert r["bias"] == pytest.approx((2.0 - 1.0) / 2) and r["mae"] == pytest.approx(1.5)
+    assert depth_errors(gt, {})["bias"] is None
+
+
+def test_beats_raw_is_computed_from_the_numbers():
+    def full(m):
+        return {"Car": {"3d": {"R40": {"0.5": [0.0, m, 0.0], "0.3": [0.0, 50.0, 0.0]}}}}
+
+    assert beats_raw({"raw_full": full(10.0), "trained_full": full(12.5)})["beats"] is True
+    assert beats_raw({"raw_full": full(10.0), "trained_full": full(10.0)})["beats"] is False
+    assert beats_raw({"raw_full": full(10.0)})["beats"] is False
