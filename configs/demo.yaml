@@ -2,8 +2,18 @@
 # PLOT labels from the simulated segmenter and depth (`default` preset) with the real OpenCV flow
 # tracker, the small CPU detector trained on those labels, and the standalone comparison.
 # `world:` is read by the demo only; the rest is a training config (plot_train/train/config.py).
+# The small recipe (issue 17; docs/RESULTS.md "The demo over seeds" has what each change is for and
+# what it measured): validation on 4 whole sequences (10 x 40 frames, val_fraction 0.4: 80 val
+# keyframes, 120 train) instead of 2, so that no single car decides the AP; 30 epochs; and five
+# departures from the official MonoDETR recipe, each a switch whose default is the official one
+# (configs/monodetr_kitti.yaml keeps them all):
+#   model.loss.depth_branch_weight 1   each depth estimate supervised on its own (official: the mean only)
+#   model.depth.sample_in_range true   the map's value at object centres over in-range bins only
+#   model.depth.align_corners false    the map read at the pixel under the centre (official: True)
+#   model.direct_depth_prior 20        the direct depth starts at 20 m, not ~1 m
+#   optim.decay_norms false            no weight decay on norm scales (biases: none, as official)
 world:
-  full:  {sequences: 6, frames: 60, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
+  full:  {sequences: 10, frames: 40, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, val_fraction: 0.4, seed: 2026}
   quick: {sequences: 2, frames: 40, width: 416, height: 128, n_objects: 10, keyframe_stride: 2, keyframe_margin: 0, seed: 2026}
   quick_epochs: 20
 seed: 0
@@ -18,7 +28,9 @@ model:
   num_queries: 20
   group_num: 3
   backbone: {name: resnet18, pretrained_path: null, norm: group_norm, freeze_stem: false}
-  depth: {num_bins: 80, depth_min: 0.001, depth_max: 60.0}
+  depth: {num_bins: 80, depth_min: 0.001, depth_max: 60.0, align_corners: false, sample_in_range: true}
+  direct_depth_prior: 20.0
+  loss: {depth_branch_weight: 1.0}
   decode: {topk: 50, threshold: 0.2}
 data:
   root: runs/demo/world/object/training   # the demo points this at the world it writes
@@ -29,8 +41,8 @@ data:
   batch_size: 4
   num_workers: 0
 augment: {enabled: true, photometric: true, flip_prob: 0.5, crop_prob: 0.5, scale: 0.05, shift: 0.05}
-optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [16, 22]}
-trainer: {max_epochs: 20, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 5}
+optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [24], decay_norms: false}
+trainer: {max_epochs: 30, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 5}
 eval: {iou_thresholds: [0.5, 0.3]}
 pseudo:
   cache: null                             # null: WORLD/label_cache (the demo puts it in its output folder)

@@ -53,3 +53,20 @@ def test_unknown_training_key_names_the_file_and_key(tmp_path):
     p.write_text(yaml.safe_dump(raw))
     with pytest.raises(ValueError, match=r"bad\.yaml.*batchsize"):
         load_config(p)
+
+
+def test_official_config_keeps_the_official_recipe_and_the_small_ones_depart():
+    """configs/monodetr_kitti.yaml runs MonoDETR's recipe (only the mean depth supervised, the map
+    read with align_corners True over all bins, default depth init, norm scales decayed); the small
+    configs switch to the recipe of issue 17 (docs/RESULTS.md 'The demo over seeds')."""
+    from plot_train.train.config import load_config
+
+    official = load_config(CONFIGS / "monodetr_kitti.yaml")
+    m = official.model
+    assert (m.loss.depth_branch_weight, m.depth.align_corners, m.depth.sample_in_range, m.direct_depth_prior,
+            official.optim.decay_norms) == (0.0, True, False, None, True)
+    for name in ("demo.yaml", "monodetr_small.yaml"):
+        small = load_config(CONFIGS / name)
+        m = small.model
+        assert (m.loss.depth_branch_weight, m.depth.align_corners, m.depth.sample_in_range, m.direct_depth_prior,
+                small.optim.decay_norms) == (1.0, False, True, 20.0, False), name

@@ -209,3 +209,27 @@ def test_beats_raw_is_computed_from_the_numbers():
     assert beats_raw({"raw_full": full(10.0), "trained_full": full(12.5)})["beats"] is True
     assert beats_raw({"raw_full": full(10.0), "trained_full": full(10.0)})["beats"] is False
     assert beats_raw({"raw_full": full(10.0)})["beats"] is False
+
+
+def test_same_seed_same_machine_gives_identical_runs(synthetic_kitti, tmp_path):
+    """Reproducible on one machine (same threads, same BLAS): two fits of the small recipe's switches
+    with the same seed give bitwise-equal weights, validation AP and depth figures. (Another thread
+    count or CPU changes float summation order; that is measured in docs/RESULTS.md, not promised.)"""
+    import torch
+
+    from plot_train.train.config import config_from_dict as train_config
+    from plot_train.train.runner import fit
+
+    model = dict(TINY_MODEL, num_classes=1, direct_depth_prior=20.0,
+                 depth={"align_corners": False, "sample_in_range": True}, loss={"depth_branch_weight": 1.0})
+    cfg = train_config({"seed": 0, "model": model,
+                        "data": {"root": str(synthetic_kitti), "train_split": "all", "val_split": "all",
+                                 "resolution": [128, 64], "classes": ["Car"], "batch_size": 2, "num_workers": 0},
+                        "optim": {"decay_norms": False},
+                        "trainer": {"max_epochs": 1, "log_every_n_steps": 1}, "eval": {"iou_thresholds": [0.5]}})
+    a = fit(cfg, tmp_path / "a", progress=False)
+    b = fit(cfg, tmp_path / "b", progress=False)
+    assert a.val_ap and a.val_ap == pytest.approx(b.val_ap, nan_ok=True, abs=0)
+    assert a.val_depth["depth_n"] > 0 and a.val_depth == b.val_depth
+    sa, sb = a.module.state_dict(), b.module.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)

@@ -52,7 +52,7 @@ def test_sections_are_typed_and_round_trip():
     # configs/demo.yaml: quick = 2 sequences of 40 frames at 416 x 128 from seed 2026, 20 epochs
     q = cfg.world.quick
     assert (q.sequences, q.seed, q.config.frames, q.config.width, q.config.height) == (2, 2026, 40, 416, 128)
-    assert cfg.world.quick_epochs == 20 and cfg.world.full.sequences == 6
+    assert cfg.world.quick_epochs == 20 and cfg.world.full.sequences == 10
     # what train writes as OUT/config.yaml reads back to the same config
     again = config_from_dict(yaml.safe_load(yaml.safe_dump(cfg.to_dict())), where="saved")
     assert again == cfg
