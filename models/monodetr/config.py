@@ -76,8 +76,8 @@ class LossConfig:
     depth_map_fg_weight: float = 13.0
     depth_map_bg_weight: float = 1.0
     aux_loss: bool = True
-    # Weight of a Laplacian loss on each depth estimate alone (direct, geometric, depth map at the
-    # centre), next to the official one on their mean. 0 = official: only the mean is supervised
+    # Weight of a Laplacian loss on the direct estimate and on the depth map read at the centre,
+    # each alone (not the geometric one: see losses.py), next to the official one on their mean. 0 = official: only the mean is supervised
     # (``monodetr.py`` loss_depths reads pred_depth = the mean), so one branch can drift while
     # another cancels it; the map is still trained per pixel by the depth-map loss.
     depth_branch_weight: float = 0.0

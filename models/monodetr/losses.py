@@ -7,10 +7,14 @@ centre), ``depth`` (Laplacian aleatoric uncertainty: sqrt(2) exp(-s) |d - d*| + 
 ``dims`` (dimension-aware L1: |x - x*| / x*, rescaled to the plain L1's magnitude),
 ``heading`` (bin cross-entropy + L1 of the true bin's residual); once per image ``depth_map``
 (softmax focal loss over LID bins of a depth map drawn from the 2D boxes, foreground weight 13).
-With ``depth_branch_weight`` > 0 (not official: MonoDETR supervises the mean alone) three more
-terms per layer, ``depth_direct`` / ``depth_geo`` / ``depth_centre``: the same Laplacian loss on
-each estimate alone, with the log-scale detached (it is learnt by the mean's term), so that no
-branch can sit metres off while another cancels it in the mean.
+With ``depth_branch_weight`` > 0 (not official: MonoDETR supervises the mean alone) two more
+terms per layer, ``depth_direct`` / ``depth_centre`` (the depth map read at the centre): the same
+Laplacian loss on each estimate alone, with the log-scale detached (it is learnt by the mean's
+term), so that neither can sit metres off while the other cancels it in the mean. The geometric
+estimate h * f / (2D height) gets no term of its own: it has no parameters of its own (h and the
+2D box have their targets), and through the box height its depth gradient is ~100x the box L1's
+for a 20-pixel car (d depth / d height = -depth / height), so a term on it would bend the 2D boxes
+to fit the labels' depths.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ from .matcher import hungarian_match
 from .model import LayerPrediction, MonoDETROutput
 
 TERMS = ("class", "box", "giou", "center", "depth", "dims", "heading")
-BRANCH_TERMS = {"depth_direct": "depth_direct", "depth_geo": "depth_geo", "depth_centre": "depth_map"}
+BRANCH_TERMS = {"depth_direct": "depth_direct", "depth_centre": "depth_map"}
 """Per-branch depth loss name -> the LayerPrediction field it reads."""
 
 

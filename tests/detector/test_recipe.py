@@ -51,16 +51,16 @@ def _target(depth: float) -> EncodedBoxes:
 
 
 def test_each_depth_branch_gets_its_own_gradient():
-    """Direct 2 m under, geometric 1 m over, map 30 m over a 20 m target: the mean (~29.7/3 + ...) is
-    not what trains each branch; each branch term pulls its own estimate toward the target,
-    sqrt(2) exp(-s) sign(error) per box, whatever the other two do."""
+    """Direct 2 m under, geometric 1 m over, map 30 m over a 20 m target: each branch term pulls its
+    own estimate toward the target, sqrt(2) exp(-s) sign(error) per box, whatever the others do;
+    the geometric estimate has no term of its own (its depth gradient would bend the 2D box)."""
     pred = _prediction(1, 18.0, 21.0, 50.0, log_std=0.5)
     idx = [(torch.tensor([0]), torch.tensor([0]))]
     out = _layer_losses(pred, [_target(20.0)], idx, 1.0, LossConfig(depth_branch_weight=1.0), 12)
     assert set(BRANCH_TERMS) <= set(out)
     scale = math.sqrt(2) * math.exp(-0.5)
-    for name, fld, sign in (("depth_direct", "depth_direct", -1), ("depth_geo", "depth_geo", 1),
-                            ("depth_centre", "depth_map", 1)):
+    assert "depth_geo" not in out
+    for name, fld, sign in (("depth_direct", "depth_direct", -1), ("depth_centre", "depth_map", 1)):
         grads = torch.autograd.grad(out[name], [pred.depth_direct, pred.depth_geo, pred.depth_map],
                                     allow_unused=True, retain_graph=True)
         own = {"depth_direct": 0, "depth_geo": 1, "depth_map": 2}[fld]
@@ -233,3 +233,15 @@ def test_same_seed_same_machine_gives_identical_runs(synthetic_kitti, tmp_path):
     assert a.val_depth["depth_n"] > 0 and a.val_depth == b.val_depth
     sa, sb = a.module.state_dict(), b.module.state_dict()
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def test_demo_verdict_says_beats_only_when_the_numbers_do():
+    from plot_train.demo import verdict
+
+    def full(m5, m3):
+        return {"Car": {"3d": {"R40": {"0.5": [0.0, m5, 0.0], "0.3": [0.0, m3, 0.0]}}}}
+
+    win = verdict({"raw_full": full(30.0, 60.0), "trained_full": full(41.0, 55.0)})
+    assert "AP_3D@0.5 Mod. 41.00 vs raw 30.00: the detector beats" in win
+    assert "AP_3D@0.3 Mod. 55.00 vs raw 60.00: the detector does NOT beat" in win
+    assert "not measured" in verdict({"raw_full": full(30.0, 60.0)})
