@@ -4,13 +4,15 @@
 # `world:` is read by the demo only; the rest is a training config (plot_train/train/config.py).
 # The small recipe (issue 17; docs/RESULTS.md "The demo over seeds" has what each change is for and
 # what it measured): validation on 4 whole sequences (10 x 40 frames, val_fraction 0.4: 80 val
-# keyframes, 120 train) instead of 2, so that no single car decides the AP; 30 epochs; and five
+# keyframes, 120 train) instead of 2, so that no single car decides the AP; 30 epochs; and six
 # departures from the official MonoDETR recipe, each a switch whose default is the official one
 # (configs/monodetr_kitti.yaml keeps them all):
-#   model.loss.depth_branch_weight 1   each depth estimate supervised on its own (official: the mean only)
+#   model.loss.depth_branch_weight 1   the direct and the map depth each supervised alone (official: the mean only)
 #   model.depth.sample_in_range true   the map's value at object centres over in-range bins only
 #   model.depth.align_corners false    the map read at the pixel under the centre (official: True)
 #   model.direct_depth_prior 20        the direct depth starts at 20 m, not ~1 m
+#   model.initial_box [0.09, 0.2]      the first 2D box starts at the median training car's size
+#                                      (37 x 25 px of 416 x 128), not the official 99 x 30 px
 #   optim.decay_norms false            no weight decay on norm scales (biases: none, as official)
 world:
   full:  {sequences: 10, frames: 40, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, val_fraction: 0.4, seed: 2026}
@@ -30,6 +32,7 @@ model:
   backbone: {name: resnet18, pretrained_path: null, norm: group_norm, freeze_stem: false}
   depth: {num_bins: 80, depth_min: 0.001, depth_max: 60.0, align_corners: false, sample_in_range: true}
   direct_depth_prior: 20.0
+  initial_box: [0.09, 0.2]
   loss: {depth_branch_weight: 1.0}
   decode: {topk: 50, threshold: 0.2}
 data:

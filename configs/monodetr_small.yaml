@@ -2,7 +2,8 @@
 # tiny), 416 x 128 input, d_model 64, 1 encoder / 2 decoder layers, 20 queries x 3 groups.
 # The small recipe's departures from the official one (see configs/demo.yaml and docs/RESULTS.md
 # "The demo over seeds"): per-branch depth loss, in-range depth-map read at centres, pixel-exact
-# align_corners false, a 20 m direct-depth prior, no weight decay on norm scales.
+# align_corners false, a 20 m direct-depth prior, a car-sized initial 2D box, no weight decay on
+# norm scales.
 seed: 0
 model:
   num_classes: 3
@@ -17,6 +18,7 @@ model:
   backbone: {name: resnet18, pretrained_path: null, norm: group_norm, freeze_stem: false}
   depth: {num_bins: 80, depth_min: 0.001, depth_max: 60.0, align_corners: false, sample_in_range: true}
   direct_depth_prior: 20.0
+  initial_box: [0.09, 0.2]
   loss: {depth_branch_weight: 1.0}
   decode: {topk: 50, threshold: 0.2}
 data:

@@ -64,9 +64,9 @@ def test_official_config_keeps_the_official_recipe_and_the_small_ones_depart():
     official = load_config(CONFIGS / "monodetr_kitti.yaml")
     m = official.model
     assert (m.loss.depth_branch_weight, m.depth.align_corners, m.depth.sample_in_range, m.direct_depth_prior,
-            official.optim.decay_norms) == (0.0, True, False, None, True)
+            m.initial_box, official.optim.decay_norms) == (0.0, True, False, None, None, True)
     for name in ("demo.yaml", "monodetr_small.yaml"):
         small = load_config(CONFIGS / name)
         m = small.model
         assert (m.loss.depth_branch_weight, m.depth.align_corners, m.depth.sample_in_range, m.direct_depth_prior,
-                small.optim.decay_norms) == (1.0, False, True, 20.0, False), name
+                m.initial_box, small.optim.decay_norms) == (1.0, False, True, 20.0, (0.09, 0.2), False), name

@@ -124,6 +124,10 @@ class MonoDETRConfig:
     # Initial direct depth (metres): the depth head's bias so that 1 / sigmoid(b) - 1 = this, i.e.
     # b = -ln(depth). None = official (PyTorch's default init, ~1 m at the start).
     direct_depth_prior: float | None = None
+    # Initial 2D box (width, height) as fractions of the network image: the first box head's
+    # (l, r, t, b) biases at logit(w / 2), logit(w / 2), logit(h / 2), logit(h / 2). None = official
+    # (all four at -2: a 0.24 x 0.24 box, 2.7x wider than a typical car at KITTI's 3.3:1 aspect).
+    initial_box: tuple[float, float] | None = None
     use_cuda_kernel: bool = True
     backbone: BackboneConfig = field(default_factory=BackboneConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
@@ -142,6 +146,10 @@ class MonoDETRConfig:
         if self.num_feature_levels != 4:
             raise ValueError("model.num_feature_levels must be 4 (strides 8/16/32/64); got "
                              f"{self.num_feature_levels}")
+        if self.initial_box is not None:
+            object.__setattr__(self, "initial_box", tuple(float(v) for v in self.initial_box))
+            if len(self.initial_box) != 2 or not all(0 < v < 2 for v in self.initial_box):
+                raise ValueError(f"model.initial_box must be (width, height) fractions in (0, 2) or null, got {self.initial_box}")
         if self.direct_depth_prior is not None and self.direct_depth_prior <= 0:
             raise ValueError(f"model.direct_depth_prior must be > 0 metres or null, got {self.direct_depth_prior}")
         for name in ("enc_layers", "dec_layers", "num_queries", "group_num", "num_classes"):

@@ -54,11 +54,18 @@ class LayerHeads(nn.Module):
 
 
 def make_layer_heads(*, n_layers: int, d_model: int, num_classes: int, num_heading_bins: int,
-                     dims_prior: tuple[float, float, float], direct_depth_prior: float | None = None) -> nn.ModuleList:
-    """``n_layers`` independent copies; the first box head's (l, r, t, b) bias is -2 (official)."""
+                     dims_prior: tuple[float, float, float], direct_depth_prior: float | None = None,
+                     initial_box: tuple[float, float] | None = None) -> nn.ModuleList:
+    """``n_layers`` independent copies; the first box head's (l, r, t, b) bias is -2 (official), or
+    logit(w / 2) for l, r and logit(h / 2) for t, b with ``initial_box`` = (w, h) fractions of the
+    image (the later layers refine these as deltas, so only the first layer's bias sets the size)."""
     base = LayerHeads(d_model=d_model, num_classes=num_classes, num_heading_bins=num_heading_bins,
                       dims_prior=dims_prior, direct_depth_prior=direct_depth_prior)
     heads = nn.ModuleList(copy.deepcopy(base) for _ in range(n_layers))
     with torch.no_grad():
-        heads[0].box.layers[-1].bias[2:] = -2.0
+        if initial_box is None:
+            heads[0].box.layers[-1].bias[2:] = -2.0
+        else:
+            half = torch.tensor([initial_box[0], initial_box[0], initial_box[1], initial_box[1]]) / 2
+            heads[0].box.layers[-1].bias[2:] = torch.logit(half)
     return heads

@@ -93,7 +93,7 @@ class MonoDETR(nn.Module):
         self.query_embed = nn.Embedding(c.num_queries * c.group_num, 2 * c.d_model)
         self.heads = make_layer_heads(n_layers=c.dec_layers, d_model=c.d_model, num_classes=c.num_classes,
                                       num_heading_bins=c.num_heading_bins, dims_prior=c.dims_prior,
-                                      direct_depth_prior=c.direct_depth_prior)
+                                      direct_depth_prior=c.direct_depth_prior, initial_box=c.initial_box)
         self.transformer.box_heads = nn.ModuleList(h.box for h in self.heads)
 
     def forward(self, images: Tensor, P2: Tensor) -> MonoDETROutput:

@@ -245,3 +245,15 @@ def test_demo_verdict_says_beats_only_when_the_numbers_do():
     assert "AP_3D@0.5 Mod. 41.00 vs raw 30.00: the detector beats" in win
     assert "AP_3D@0.3 Mod. 55.00 vs raw 60.00: the detector does NOT beat" in win
     assert "not measured" in verdict({"raw_full": full(30.0, 60.0)})
+
+
+def test_initial_box_sets_the_first_layers_box_size():
+    """initial_box (0.09, 0.2): the first box head starts at l = r = 0.045 of the width and t = b =
+    0.1 of the height; official (None) at sigmoid(-2) = 0.119 for all four."""
+    torch.manual_seed(0)
+    m = build_model(config_from_dict({**TINY_MODEL, "initial_box": [0.09, 0.2]}))
+    assert torch.sigmoid(m.heads[0].box.layers[-1].bias[2:]).tolist() == pytest.approx([0.045, 0.045, 0.1, 0.1])
+    official = build_model(config_from_dict(TINY_MODEL))
+    assert official.heads[0].box.layers[-1].bias[2:].tolist() == [-2.0] * 4
+    with pytest.raises(ValueError, match="initial_box"):
+        config_from_dict({"initial_box": [0.1]})
