@@ -31,7 +31,7 @@ class MonoDETRModule(L.LightningModule):
     (frame id -> objects of the original image), read by the AP callback and the predict command.
     Validation also logs each depth estimate's bias and MAE on the matched queries
     (``val/depth_bias/<mean|direct|geo|map>``, ``val/depth_mae/...``, metres) and keeps the last
-    epoch's in ``self.val_depth``.
+    epoch's in ``self.val_depth`` (under DDP: rank 0's share of the validation frames).
     """
 
     def __init__(self, *, model_config: dict[str, Any], classes: tuple[str, ...], lr: float = 2e-4,
