@@ -257,3 +257,14 @@ def test_initial_box_sets_the_first_layers_box_size():
     assert official.heads[0].box.layers[-1].bias[2:].tolist() == [-2.0] * 4
     with pytest.raises(ValueError, match="initial_box"):
         config_from_dict({"initial_box": [0.1]})
+
+
+def test_demo_seed_flag_changes_the_detector_seed_only(tmp_path):
+    import argparse
+
+    from plot_train.demo import _demo_config
+
+    base, world = _demo_config(argparse.Namespace(config=None, quick=False, max_epochs=None, seed=None), tmp_path)
+    seeded, world3 = _demo_config(argparse.Namespace(config=None, quick=False, max_epochs=None, seed=3), tmp_path)
+    assert seeded.seed == 3 and base.seed == 0
+    assert world3 == world and seeded.pseudo == base.pseudo  # same world, same labels
