@@ -19,6 +19,8 @@ from plot_train.train.config import TrainConfig
 from plot_train.train.standalone import (
     StandaloneRow,
     bev_figure,
+    depth_errors,
+    depth_table,
     pick_frames,
     read_ground_truth,
     standalone_table,
@@ -89,15 +91,19 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
     numbers = seed_json(raw_js, [{"round": 0, "labels": labels_js, "trained": trained}],
                         [r["seed"] for r in runs], notes=JSON_NOTES, val_frames=len(val_ids),
                         train_frames=len(train_ids), checkpoints=[r["checkpoint"] for r in runs])
-    if json_path is not None:
-        atomic_write_json(json_path, numbers)
-    atomic_write_json(out / "standalone.json", numbers)
     rows = [StandaloneRow("raw PLOT labels", False, raw_js),
             StandaloneRow(f"detector trained on PLOT ({len(runs)} seed{'s' * (len(runs) > 1)})", True,
                           trained["mean"], trained["std"])]
     table = "\n\n".join(standalone_table(rows, cls=c, iou=str(val.ious[-1]), with_paper=(c == "Car")) for c in classes)
-    atomic_write_text(out / "standalone.md", table + "\n")
     gt = val.ground_truth
+    depth = {"raw PLOT labels": depth_errors(gt, raw),
+             "detector trained on PLOT (first seed)": depth_errors(gt, predictions_of(runs[0]))}
+    table += "\n\n" + depth_table(depth)
+    numbers["depth_car"] = {"raw": depth["raw PLOT labels"], "trained": depth["detector trained on PLOT (first seed)"]}
+    if json_path is not None:
+        atomic_write_json(json_path, numbers)
+    atomic_write_json(out / "standalone.json", numbers)
+    atomic_write_text(out / "standalone.md", table + "\n")
     fig = bev_figure(out / "standalone_bev.png", pick_frames(gt, 4), gt, raw, predictions_of(runs[0]))
     report.add(f"Standalone comparison ({len(val_ids)} validation frames, R40, %; mean ± sample std over "
                f"seeds {numbers['seeds']})", table)
