@@ -62,21 +62,14 @@ def standalone_table(rows: list[StandaloneRow], cls: str = "Car", iou: str = "0.
     return "\n".join(lines)
 
 
-def box_iou_2d(a: np.ndarray, b: np.ndarray) -> float:
-    """IoU of two XYXY pixel boxes."""
-    w = min(a[2], b[2]) - max(a[0], b[0])
-    h = min(a[3], b[3]) - max(a[1], b[1])
-    inter = max(w, 0.0) * max(h, 0.0)
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return float(inter / union) if union > 0 else 0.0
-
-
 def depth_errors(gt: dict[str, list[KittiObject]], dets: dict[str, list[KittiObject]], cls: str = "Car",
                  min_iou: float = 0.5) -> dict[str, float | int]:
     """Depth bias and MAE (metres, rect z of the box, detection - ground truth) of the ground-truth
     ``cls`` objects found in 2D: each one's detection of the same class with the highest 2D IoU,
     if >= ``min_iou`` (a detection may serve several objects; this measures depth, not recall).
     Returns ``n_gt``, ``n`` (found), ``bias`` and ``mae`` (None when none is found)."""
+    from plot_train.geometry.iou import iou_2d
+
     errs = []
     n_gt = 0
     for fid, objs in gt.items():
@@ -85,8 +78,10 @@ def depth_errors(gt: dict[str, list[KittiObject]], dets: dict[str, list[KittiObj
             if o.type != cls:
                 continue
             n_gt += 1
-            ious = [box_iou_2d(o.bbox, d.bbox) for d in cands]
-            if ious and max(ious) >= min_iou:
+            if not cands:
+                continue
+            ious = iou_2d([o.bbox], [d.bbox for d in cands])[0]
+            if ious.max() >= min_iou:
                 errs.append(cands[int(np.argmax(ious))].location[2] - o.location[2])
     e = np.asarray(errs, dtype=float)
     return {"n_gt": n_gt, "n": int(e.size), "bias": float(e.mean()) if e.size else None,
