@@ -150,41 +150,67 @@ def table_frames(ctx: Context):
                                         for k, v in paper.TAB4.items()}, notes
 
 
+# Tab. 5 (bottom) rows: (row name, JSON "gom" value, PlotConfig preset, paper row of TAB5_GOM or None).
+# The paper's "no GOM" is naive tracking-based association (PLOT.tex, Sec. "Global Object Memory"), so
+# its numbers sit beside our naive row; "extras off" has no paper counterpart.
+GOM_ROWS = [
+    ("naive association", "naive", "naive_association", "off"),
+    ("extras off", "extras off", "no_gom", None),
+    ("full GOM", "full", "default", "on"),
+]
+
+
 def table_gom(ctx: Context):
-    """Tab. 5 (bottom): Global Object Memory on / off (PlotConfig preset ``no_gom``)."""
+    """Tab. 5 (bottom): naive association / the memory without its extras (``no_gom``) / the full GOM."""
     from plot_train.ablation.runner import Variant, run_pass
     from plot_train.plot.config import PRESETS, PlotConfig
 
     cfg = ctx.config
     seqs, *_ = ctx.bench()
-    on = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
-    off = on.replace(**PRESETS["no_gom"])
-    res = run_pass(seqs, cfg.preset, cfg.window, [Variant("GOM on", on), Variant("GOM off", off)],
-                   perception_seed=cfg.perception_seed, log=ctx.log)
+    base = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
+    variants = [Variant(name, base.replace(**PRESETS[preset])) for name, _, preset, _ in GOM_ROWS]
+    res = run_pass(seqs, cfg.preset, cfg.window, variants, perception_seed=cfg.perception_seed, log=ctx.log)
     rows, md_rows = [], []
-    for key, name in (("off", "GOM off"), ("on", "GOM on")):
-        row = _metrics(ctx, res.variants[name], {"gom": key == "on"})
+    for name, key, preset, paper_key in GOM_ROWS:
+        row = _metrics(ctx, res.variants[name], {"gom": key, "plot_preset": preset})
         rows.append(row)
-        p3d, pbev = paper.TAB5_GOM[key]
-        md_rows.append(["yes" if key == "on" else "no"] + _ap_cells(row, p3d, pbev))
-    notes = ["GOM off = PlotConfig preset no_gom (class vote, duplicate merge, re-linking and the incoherence "
-             "discard switched off; Hungarian association with the tracked masks stays). Paper: KITTI-360, "
-             "detector trained on the labels, Moderate not reported."]
-    return _md(["GOM"] + AP_HEADER, md_rows), rows, {k: {"AP_3D@0.3": v[0], "AP_BEV@0.3": v[1]}
-                                                      for k, v in paper.TAB5_GOM.items()}, notes
+        p3d, pbev = paper.TAB5_GOM[paper_key] if paper_key else (None, None)
+        md_rows.append([name] + _ap_cells(row, p3d, pbev))
+    notes = ["naive association = PlotConfig preset naive_association: detections linked frame to frame through "
+             "the previous frame's tracked mask alone (an entry unmatched once has ended: no memory of lost "
+             "tracks, no re-linking), no class vote, no duplicate merge, no incoherence discard, no recovered or "
+             "projected boxes where the detection is missing; the paper's 'no GOM' row (naive tracking-based "
+             "association) is shown beside it.",
+             "extras off = preset no_gom: the memory's forward pass (entries kept for max_missed frames, tracked "
+             "masks from the 3 nearest observations, recovered and projected boxes) with the class vote, "
+             "duplicate merge, re-linking and incoherence discard switched off. full GOM = the default PlotConfig.",
+             "Paper: KITTI-360, detector trained on the labels, Moderate not reported."]
+    paper_rows = {name: {"AP_3D@0.3": paper.TAB5_GOM[k][0], "AP_BEV@0.3": paper.TAB5_GOM[k][1]}
+                  for name, _, _, k in GOM_ROWS if k}
+    return _md(["GOM"] + AP_HEADER, md_rows), rows, paper_rows, notes
 
 
-NOISE_ROWS = [  # (row name, sim preset, with_scale)
-    ("SE(3)", "default", False),
-    ("SE(3) tiny tracker", "tiny_tracker", False),
-    ("SE(3) range 0.04 patch 0.3", "range0.04_patch0.3", False),
-    ("SE(3) range 0.08 patch 0.3", "range0.08_patch0.3", False),
-    ("SE(3) range 0.08 patch 0.6", "range0.08_patch0.6", False),
-    ("SE(3) jitter 0.02", "jitter0.02", False),
-    ("SE(3) jitter 0.04", "jitter0.04", False),
-    ("Sim(3) jitter 0.02", "jitter0.02", True),
-    ("Sim(3) jitter 0.04", "jitter0.04", True),
+# Tab. 6 rows: (row name, sim preset, registrations): "SE(3)"; "Sim(3)" camera and objects
+# (PlotConfig.with_scale); "Sim(3) camera" / "Sim(3) objects": one of the two (camera.with_scale /
+# fusion.with_scale), to tell which one moves the AP (issue 15)
+ALIGNMENTS = {"SE(3)": {}, "Sim(3)": {"with_scale": True}, "Sim(3) camera": {"camera_with_scale": True},
+              "Sim(3) objects": {"object_with_scale": True}}
+NOISE_ROWS = [
+    ("SE(3)", "default", "SE(3)"),
+    ("SE(3) tiny tracker", "tiny_tracker", "SE(3)"),
+    ("SE(3) range 0.04 patch 0.3", "range0.04_patch0.3", "SE(3)"),
+    ("SE(3) range 0.08 patch 0.3", "range0.08_patch0.3", "SE(3)"),
+    ("SE(3) range 0.08 patch 0.6", "range0.08_patch0.6", "SE(3)"),
+    ("SE(3) jitter 0.02", "jitter0.02", "SE(3)"),
+    ("SE(3) jitter 0.04", "jitter0.04", "SE(3)"),
+    ("Sim(3) jitter 0.02", "jitter0.02", "Sim(3)"),
+    ("Sim(3) jitter 0.04", "jitter0.04", "Sim(3)"),
+    ("Sim(3) camera only jitter 0.02", "jitter0.02", "Sim(3) camera"),
+    ("Sim(3) objects only jitter 0.02", "jitter0.02", "Sim(3) objects"),
+    ("Sim(3) camera only jitter 0.04", "jitter0.04", "Sim(3) camera"),
+    ("Sim(3) objects only jitter 0.04", "jitter0.04", "Sim(3) objects"),
 ]
+_NO_PAPER = (None, None, [None, None], [None, None])
 
 
 def table_noise(ctx: Context):
@@ -195,23 +221,23 @@ def table_noise(ctx: Context):
     cfg = ctx.config
     seqs, *_ = ctx.bench()
     by_preset: dict[str, list] = {}
-    for name, preset, scale in NOISE_ROWS:
-        by_preset.setdefault(preset, []).append((name, scale))
+    for name, preset, alignment in NOISE_ROWS:
+        by_preset.setdefault(preset, []).append((name, alignment))
     results = {}
+    base_pc = PlotConfig(window=cfg.window, seed=cfg.perception_seed)
     for preset, items in by_preset.items():
-        variants = [Variant(n, PlotConfig(window=cfg.window, seed=cfg.perception_seed, with_scale=s)) for n, s in items]
+        variants = [Variant(n, base_pc.replace(**ALIGNMENTS[a])) for n, a in items]
         res = run_pass(seqs, preset, cfg.window, variants, perception_seed=cfg.perception_seed, log=ctx.log)
         for n, _ in items:
             results[n] = (res, res.variants[n])
     rows, md_rows = [], []
     base = None
-    for name, preset, scale in NOISE_ROWS:
+    for name, preset, alignment in NOISE_ROWS:
         res, vr = results[name]
-        row = _metrics(ctx, vr, {"preset": preset, "alignment": "Sim(3)" if scale else "SE(3)",
-                                 "depth_rmse": res.depth_rmse})
+        row = _metrics(ctx, vr, {"preset": preset, "alignment": alignment, "depth_rmse": res.depth_rmse})
         rows.append(row)
         base = base or row
-        p_rmse, p_ate, p3d, pbev = paper.TAB6[name]
+        p_rmse, p_ate, p3d, pbev = paper.TAB6.get(name, _NO_PAPER)
 
         cells = [_pair(row["depth_rmse"], p_rmse), _pair(row["pose_ate"], p_ate, 3)]
         for key, pv in (("AP_3D@0.3", p3d), ("AP_BEV@0.3", pbev)):
@@ -220,7 +246,9 @@ def table_noise(ctx: Context):
         md_rows.append([name] + cells)
     header = ["Row", "Depth RMSE m", "Pose ATE m", "AP_3D@0.3 Easy", "Hard", "AP_BEV@0.3 Easy", "Hard"]
     notes = ["Rows are the sim presets of plot_train/perception/sim_presets.py (the default models plus the "
-             "row's injected noise). [±x]: change from our SE(3) row. Depth RMSE on pixels with GT depth in "
+             "row's injected noise). [±x]: change from our SE(3) row. Sim(3): camera and object registrations "
+             "(PlotConfig with_scale); camera only / objects only: camera_with_scale / object_with_scale (no paper "
+             "row). Depth RMSE on pixels with GT depth in "
              "(0, 80] m; pose ATE: RMSE of PLOT's per-frame camera translation (window reference frame) vs truth. "
              "Paper: one Waymo scene, detector trained on the labels."]
     return _md(header, md_rows), rows, {k: {"depth_rmse": v[0], "pose_ate": v[1], "AP_3D@0.3 E/H": v[2],

@@ -8,7 +8,8 @@ the world displacement exceeds 2 m, SE(3) by default with Sim(3) as an option. E
 
 Layout. ``PlotConfig`` holds what every stage shares (``window``, ``prompts``, ``seed`` and
 ``with_scale``: the Sim(3) term models a drift of the depth's scale, which the camera's and the
-objects' registrations must both absorb) and one section per stage, each read by that stage alone:
+objects' registrations must both absorb; ``camera.with_scale`` / ``fusion.with_scale`` switch one of
+them alone, for the ablation, and ``camera_sim3`` / ``object_sim3`` say what each stage gets) and one section per stage, each read by that stage alone:
 
     grounding  query sampling (Sec. 3.1)                  grounding.ground_window
     camera     camera motion (Eq. 4)                      camera_motion.estimate_camera_motion
@@ -43,6 +44,7 @@ TRACK_VISIBILITY = ("window", "pair")
 DEPTH_NOISE_MODELS = ("relative", "absolute", "auto")
 SPARSE_DEPTH_FILLS = ("nearest", "triangles")
 LINK_RULES = ("pair", "consistent")
+ASSOCIATION_RULES = ("memory", "naive")
 
 
 def _flat(default: Any, name: str) -> Any:
@@ -126,6 +128,8 @@ class CameraConfig:
     # windows chained with their 2-frame link as registered ("pair") or with the one of (link, the step
     # before, the step after) that agrees with the other two ("consistent", sequence.consistent_link)
     link_rule: str = _flat("consistent", "camera_link_rule")
+    # issue 15: Sim(3) for the camera's registrations alone (PlotConfig.with_scale: camera and objects)
+    with_scale: bool = _flat(False, "camera_with_scale")
 
     def __post_init__(self) -> None:
         _check_at_least_one(self, "ransac_iterations")
@@ -163,10 +167,18 @@ class MemoryConfig:
     relink_distance: float = 2.0  # m; a left entry revives if a detection's 3D centre is this close
     incoherent_max_size: float = 12.0  # m; a fused cloud larger than this is not one object
     incoherent_depth_jump: float = 0.35  # relative depth jump of an entry's centre between matched frames
+    # issue 15: "memory" (the GOM's forward pass) or "naive": frame-to-frame tracking, each entry drawn
+    # from its mask of the previous frame only, ended when unmatched (memory.py's docstring)
+    association: str = _flat("memory", "gom_association")
 
     def __post_init__(self) -> None:
         _check_at_least_one(self, "max_missed", "min_track_length")
         _check_unit_interval(self, "hungarian_iou", "tau", "merge_iou", "merge_min_fraction")
+        if self.association not in ASSOCIATION_RULES:
+            _bad(self, "association", f"expected one of {ASSOCIATION_RULES}")
+        if self.association == "naive" and self.relink:
+            _bad(self, "relink", "naive association keeps no lost entry to re-link: set gom_relink false "
+                                 "(preset naive_association)")
 
 
 @dataclass(frozen=True)
@@ -189,6 +201,8 @@ class FusionConfig:
     object_yaw_only: bool = True  # object registrations keep yaw + translation only (ground motion)
     ego_relative_gate: float = 0.05  # static check: points fit the ego-motion within 5 % of their depth
     object_min_common: int = 6  # tracked object points shared by two frames to register them
+    # issue 15: Sim(3) for the objects' registrations (Eq. 6) alone (PlotConfig.with_scale: both)
+    with_scale: bool = _flat(False, "object_with_scale")
 
     def __post_init__(self) -> None:
         _check_at_least_one(self, "ref_candidates", "object_ransac_iterations")
@@ -366,6 +380,7 @@ FLAT_ORDER = (
     "projected_max_drift",
     "anchor_visible_faces", "completion", "ground_bottom", "ground_max_gap", "ground_radius", "ground_min_support",
     "ground_inlier", "ground_max_tilt",
+    "gom_association", "camera_with_scale", "object_with_scale",
 )
 
 
@@ -403,7 +418,9 @@ class PlotConfig:
     window: int = 20  # appendix: 20-frame non-overlapping windows
     prompts: tuple[str, ...] = ("Car", "Pedestrian")
     seed: int = 0
-    with_scale: bool = False  # Sim(3) instead of SE(3), for the camera's and the objects' registrations
+    # Sim(3) instead of SE(3) for the camera's and the objects' registrations; camera.with_scale and
+    # fusion.with_scale switch one of the two (camera_sim3 / object_sim3 say what each stage gets)
+    with_scale: bool = False
     grounding: GroundingConfig = field(default_factory=GroundingConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     memory: MemoryConfig = field(default_factory=MemoryConfig)
@@ -421,6 +438,16 @@ class PlotConfig:
                                  f"PlotConfig.from_dict or PlotConfig.replace)")
         if int(self.window) < 1:
             raise ValueError(f"PlotConfig: field 'window' = {self.window!r}: must be >= 1")
+
+    @property
+    def camera_sim3(self) -> bool:
+        """The camera's registrations (Eq. 4, window links) are Sim(3): ``with_scale`` or ``camera.with_scale``."""
+        return bool(self.with_scale or self.camera.with_scale)
+
+    @property
+    def object_sim3(self) -> bool:
+        """The objects' registrations (Eq. 6) are Sim(3): ``with_scale`` or ``fusion.with_scale``."""
+        return bool(self.with_scale or self.fusion.with_scale)
 
     # ------------------------------------------------------------------ (de)serialisation
     @classmethod
@@ -540,8 +567,14 @@ PRESETS: dict[str, dict[str, Any]] = {
     # the paper's ablation switches, one step at a time
     "no_gom": {"gom_class_vote": False, "gom_merge_duplicates": False, "gom_relink": False,
                "gom_discard_incoherent": False},
+    # the paper's contrast to the GOM: frame-to-frame association through the previous frame's tracked
+    # masks, no memory of lost tracks, no recovered or projected boxes, none of the memory's checks
+    "naive_association": {"gom_association": "naive", "gom_class_vote": False, "gom_merge_duplicates": False,
+                          "gom_relink": False, "gom_discard_incoherent": False, "project_fused": False},
     "no_fusion": {"fusion": False},
     "sim3": {"with_scale": True},
+    "sim3_camera": {"camera_with_scale": True},
+    "sim3_objects": {"object_with_scale": True},
     # project addition: static cars' headings from their shape where it is clear
     "shape_cue": {"static_shape_cue": True},
     # masks in a few frames only (e.g. 2D boxes of some labeled frames): the camera motion keeps off the
@@ -551,7 +584,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def preset(name: str) -> PlotConfig:
-    """A named preset (``default``, ``no_gom``, ``no_fusion``, ``sim3``, ``shape_cue``, ``few_masks``)."""
+    """A named preset (the keys of ``PRESETS``: ``default``, ``no_gom``, ``naive_association``, ``no_fusion``,
+    ``sim3``, ``sim3_camera``, ``sim3_objects``, ``shape_cue``, ``few_masks``)."""
     if name not in PRESETS:
         raise ValueError(f"unknown PLOT preset '{name}'; known: {sorted(PRESETS)}")
     return PlotConfig.from_dict(PRESETS[name], source=f"preset '{name}'")

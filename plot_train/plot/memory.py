@@ -13,6 +13,12 @@ Forward pass, frame s = 0..T-1:
        points were tracked through the occlusion) or, failing that, when an unmatched detection's
        3D centre lies within ``relink_distance`` of the entry's predicted world position
        (constant-velocity extrapolation of its last two world centres).
+Naive association (``association="naive"``, the paper's contrast to its memory, Tab. 5 bottom):
+    step 1 draws only the entries observed at s-1, each from the queries seeded on its mask of
+    frame s-1 alone (the previous frame's tracked mask); an entry unmatched at s has ended, at once
+    (no ``max_missed``, no relink: a lost object that comes back is a new track). The tracks are
+    gap-free, so the pipeline recovers no frame inside them; the preset ``naive_association`` also
+    switches off the clean-up below and the projected boxes (``boxes.project_fused``).
 Clean-up after the pass:
     * ``merge_duplicates``: two entries are one object when the tracked mask of one overlaps
       the predicted masks of the other (IoU >= ``merge_iou``) in at least ``merge_min_fraction``
@@ -89,6 +95,15 @@ def detection_centres(instances: Sequence[Instances], depths: np.ndarray, K: np.
     return out
 
 
+def _candidates(entries: list[_Entry], s: int, memory: MemoryConfig) -> list[tuple[_Entry, dict[int, int]]]:
+    """The entries that may take a detection at frame s, each with the observations its tracked mask
+    is seeded from: the memory's (not left, or left with ``relink``; all observations), or the naive
+    tracker's (observed at s-1; that observation alone)."""
+    if memory.association == "naive":
+        return [(e, {s - 1: e.obs[s - 1]}) for e in entries if (s - 1) in e.obs]
+    return [(e, e.obs) for e in entries if (not e.left) or memory.relink]
+
+
 def _tracked_points(g: Grounding, obs: dict[int, int], s: int, last: int = 3) -> np.ndarray:
     """Visible positions at frame s of the queries seeded by the ``last`` observations nearest in time to s.
 
@@ -132,10 +147,11 @@ def _forward_step(s: int, entries: list[_Entry], instances: Sequence[Instances],
                   stats: dict[str, int]) -> None:
     """Steps 1-4 of the forward pass at frame s (module docstring); updates ``entries`` and ``stats``."""
     inst = instances[s]
-    cands = [e for e in entries if (not e.left) or memory.relink]
+    seeded = _candidates(entries, s, memory)
+    cands = [e for e, _ in seeded]
     iou = np.zeros((len(cands), len(inst)))
-    for i, e in enumerate(cands):
-        pts = _tracked_points(grounding, e.obs, s)
+    for i, (_, seeds) in enumerate(seeded):
+        pts = _tracked_points(grounding, seeds, s)
         if len(pts) < max(3, memory.min_tracked_points):
             continue
         for k in range(len(inst)):
@@ -159,7 +175,8 @@ def _forward_step(s: int, entries: list[_Entry], instances: Sequence[Instances],
         if i in matched_e:
             continue
         e.missed += 1
-        if not e.left and e.missed >= memory.max_missed:
+        ended = memory.association == "naive" or e.missed >= memory.max_missed
+        if not e.left and ended:
             e.left = True
             stats["left"] += 1
     for k in unmatched:

@@ -266,7 +266,7 @@ def label_from_perception(window: Window, wp: WindowPerception, config: PlotConf
             out.log.append("sparse depth: track points take the nearest depth within 4 px"
                            if config.camera.sparse_depth == "nearest" else
                            "sparse depth: track points take depth interpolated over the returns' triangles")
-        cm = background_camera_motion(wp.grounding, track_depths, K, config.camera, with_scale=config.with_scale,
+        cm = background_camera_motion(wp.grounding, track_depths, K, config.camera, with_scale=config.camera_sim3,
                                       seed=config.seed, instances=wp.instances, sparse=is_sparse_depth(wp.depths))
         out.log.extend(cm.log)
         out.cam_to_ref = cm.cam_to_ref
@@ -346,7 +346,7 @@ def window_link(prev_last: Frame, first: Frame, perception: Perception, config: 
     pair_camera = dataclasses.replace(config.camera, visibility_threshold=0.0)
     cm = background_camera_motion(wp.grounding, depths_for_tracks(wp.depths, config.camera, wp.grounding.tracks),
                                   first.K, pair_camera,
-                                  with_scale=config.with_scale, seed=config.seed, instances=wp.instances,
+                                  with_scale=config.camera_sim3, seed=config.seed, instances=wp.instances,
                                   sparse=is_sparse_depth(wp.depths))
     return cm.cam_to_ref[1] if cm.ok[1] else None
 
@@ -388,7 +388,7 @@ def _track_clouds(tr: ObjectTrack, wp: WindowPerception, track_depths: np.ndarra
     op = object_points(qidx, g.tracks.tracks, g.tracks.visibility, track_depths, K, masks_at)
     lifted = {t: _lift(m, wp.depths[t], K, config.fusion, rng) for t, m in masks_at.items()}
     fused = fuse_object(op, tr.observations, span, lifted, config.fusion, config.outliers,
-                        with_scale=config.with_scale, seed=config.seed + 1000 * tr.track_id, cam_to_ref=cam_to_ref)
+                        with_scale=config.object_sim3, seed=config.seed + 1000 * tr.track_id, cam_to_ref=cam_to_ref)
     if config.fusion.enabled:
         clouds = {t: fused.points_in(t) for t in span if t in fused.to_ref}
     else:

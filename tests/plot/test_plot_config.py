@@ -56,6 +56,8 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     # placement from partial clouds (issue 14), appended after the sections
     "anchor_visible_faces": True, "completion": "one_sided", "ground_bottom": True, "ground_max_gap": 0.5,
     "ground_radius": 5.0, "ground_min_support": 20, "ground_inlier": 0.1, "ground_max_tilt": 10.0,
+    # issue 15, appended: the naive-association arm of the GOM ablation, Sim(3) per registration
+    "gom_association": "memory", "camera_with_scale": False, "object_with_scale": False,
 }
 
 

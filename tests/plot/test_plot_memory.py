@@ -1,9 +1,10 @@
 """Global Object Memory: association against the fake world's identities."""
 
 import numpy as np
+import pytest
 
 from plot_train.perception.protocols import Instances
-from plot_train.plot.config import MemoryConfig, PlotConfig
+from plot_train.plot.config import PRESETS, MemoryConfig, PlotConfig, preset
 from plot_train.plot.memory import detection_centres, run_memory
 from plot_train.plot.pipeline import run_perception
 
@@ -125,3 +126,74 @@ def test_tau_short_tracklets_and_class_vote(scene):
     short = run_memory(wp.instances[:3], wp.grounding, [np.full((len(i), 3), np.nan) for i in wp.instances[:3]],
                        MemoryConfig())
     assert short.tracks
+
+
+# ---------------------------------------------------------------------------------- naive association
+def _object_tracks(res, wp, obj):
+    """The tracks holding observations of ground-truth object ``obj``, each as its sorted frames."""
+    return [sorted(t for t, k in tr.observations.items()) for tr in res.tracks
+            if any(wp.instances[t].gt_ids[k] == obj for t, k in tr.observations.items())]
+
+
+def test_naive_association_gives_a_new_id_after_a_short_occlusion(scene):
+    """Object 1 missed in frames 4-5 (fewer than max_missed): the memory keeps its id through the gap,
+    the naive tracker (previous frame's tracked mask only) ends the track and opens a new one."""
+    seg = GapSegmenter(scene.perception().segmenter, obj=1, frames=[4, 5])
+    short = {"min_track_length": 3}  # keep both fragments, so that the split is visible
+    res_gom, wp_gom = _associate(scene, seg, PlotConfig().replace(**short))
+    assert _object_tracks(res_gom, wp_gom, 1) == [[t for t in range(scene.T) if t not in (4, 5)]]
+    naive = PlotConfig().replace(**PRESETS["naive_association"], **short)
+    res, wp = _associate(scene, seg, naive)
+    assert _object_tracks(res, wp, 1) == [[0, 1, 2, 3], list(range(6, scene.T))]
+    _scores(res, wp)  # no track mixes two objects (asserted inside)
+    # every naive track is gap-free: an entry unmatched once has ended
+    for tr in res.tracks:
+        assert tr.frames == list(range(tr.frames[0], tr.frames[-1] + 1))
+    # objects detected in every frame keep one id under both rules
+    for obj in (0, 2):
+        assert len(_object_tracks(res, wp, obj)) == 1 and len(_object_tracks(res_gom, wp_gom, obj)) == 1
+    assert res.stats["relinked"] == 0 and res.stats["merged"] == 0
+
+
+def test_naive_association_follows_every_object_without_gaps(scene):
+    """Detections in every frame: frame-to-frame linking through the previous frame's tracked mask
+    alone keeps one track per object over the whole window, as the memory does."""
+    res, wp = _associate(scene, scene.perception().segmenter, PlotConfig().replace(**PRESETS["naive_association"]))
+    _, n_tracks = _scores(res, wp)
+    assert n_tracks and all(n == 1 for n in n_tracks.values())
+    assert res.stats["new"] == len(res.tracks) + res.stats["short"]
+
+
+def test_naive_association_config_is_validated():
+    with pytest.raises(ValueError, match="gom_relink"):
+        PlotConfig().replace(gom_association="naive")  # re-linking needs the memory's lost entries
+    with pytest.raises(ValueError, match="gom_association"):
+        PlotConfig().replace(gom_association="hungarian")
+    cfg = preset("naive_association")
+    assert cfg.memory.association == "naive" and not cfg.boxes.project_fused and not cfg.memory.class_vote
+
+
+def test_naive_association_labels_no_box_where_the_detection_is_missing(scene):
+    """Object 1 missed in frames 4-5: the GOM's track spans the gap, so those frames get its (recovered)
+    box near the true one; under naive association they get no box of it (nor a projected one),
+    while its detected frames still do."""
+    from plot_train.plot.pipeline import label_window
+
+    p = scene.perception()
+    p.segmenter = GapSegmenter(p.segmenter, obj=1, frames=[4, 5])
+    short = {"min_track_length": 3}
+
+    def near_truth(lab, t):
+        gt, ids = scene.gt_objects(t)
+        truth = np.asarray(gt[ids.index(1)].location)
+        return [o for o in lab.objects[t] if np.linalg.norm(np.asarray(o.location)[[0, 2]] - truth[[0, 2]]) < 2.0]
+
+    gom = label_window(scene.window(), p, PlotConfig().replace(**short))
+    naive = label_window(scene.window(), p, PlotConfig().replace(**PRESETS["naive_association"], **short))
+    for t in (4, 5):
+        assert near_truth(gom, t), f"frame {t}: the GOM recovers object 1"
+        assert not near_truth(naive, t), f"frame {t}: naive association has no box where the detection is missing"
+    for t in (2, 3, 6, 7):
+        assert near_truth(naive, t)
+    assert "recovered" not in {f for fr in naive.flags for fl in fr for f in fl}
+    assert "projected" not in {f for fr in naive.flags for fl in fr for f in fl}
