@@ -191,10 +191,13 @@ def table_gom(ctx: Context):
 
 
 # Tab. 6 rows: (row name, sim preset, registrations): "SE(3)"; "Sim(3)" camera and objects
-# (PlotConfig.with_scale); "Sim(3) camera" / "Sim(3) objects": one of the two (camera.with_scale /
-# fusion.with_scale), to tell which one moves the AP (issue 15)
+# (PlotConfig.with_scale; the objects take the camera's per-frame scale, fusion.object_scale "camera");
+# "Sim(3) camera" / "Sim(3) objects": one of the two (camera.with_scale / fusion.with_scale; the objects
+# alone fit their own scale), to tell which one moves the AP (issue 15); "Sim(3) own scale": both, each
+# object fitting its own scale (the Sim(3) of before issue 15)
 ALIGNMENTS = {"SE(3)": {}, "Sim(3)": {"with_scale": True}, "Sim(3) camera": {"camera_with_scale": True},
-              "Sim(3) objects": {"object_with_scale": True}}
+              "Sim(3) objects": {"object_with_scale": True},
+              "Sim(3) own scale": {"with_scale": True, "object_scale": "own"}}
 NOISE_ROWS = [
     ("SE(3)", "default", "SE(3)"),
     ("SE(3) tiny tracker", "tiny_tracker", "SE(3)"),
@@ -207,6 +210,7 @@ NOISE_ROWS = [
     ("Sim(3) jitter 0.04", "jitter0.04", "Sim(3)"),
     ("Sim(3) camera only jitter 0.02", "jitter0.02", "Sim(3) camera"),
     ("Sim(3) objects only jitter 0.02", "jitter0.02", "Sim(3) objects"),
+    ("Sim(3) objects' own scale jitter 0.02", "jitter0.02", "Sim(3) own scale"),
     ("Sim(3) camera only jitter 0.04", "jitter0.04", "Sim(3) camera"),
     ("Sim(3) objects only jitter 0.04", "jitter0.04", "Sim(3) objects"),
 ]
@@ -247,8 +251,9 @@ def table_noise(ctx: Context):
     header = ["Row", "Depth RMSE m", "Pose ATE m", "AP_3D@0.3 Easy", "Hard", "AP_BEV@0.3 Easy", "Hard"]
     notes = ["Rows are the sim presets of plot_train/perception/sim_presets.py (the default models plus the "
              "row's injected noise). [±x]: change from our SE(3) row. Sim(3): camera and object registrations "
-             "(PlotConfig with_scale); camera only / objects only: camera_with_scale / object_with_scale (no paper "
-             "row). Depth RMSE on pixels with GT depth in "
+             "(PlotConfig with_scale; the objects take the camera's per-frame scale, object_scale camera); camera "
+             "only / objects only: camera_with_scale / object_with_scale (the objects fit their own scale); objects' "
+             "own scale: with_scale and object_scale own, the Sim(3) before issue 15 (no paper rows). Depth RMSE on pixels with GT depth in "
              "(0, 80] m; pose ATE: RMSE of PLOT's per-frame camera translation (window reference frame) vs truth. "
              "Paper: one Waymo scene, detector trained on the labels."]
     return _md(header, md_rows), rows, {k: {"depth_rmse": v[0], "pose_ate": v[1], "AP_3D@0.3 E/H": v[2],

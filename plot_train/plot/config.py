@@ -45,6 +45,7 @@ DEPTH_NOISE_MODELS = ("relative", "absolute", "auto")
 SPARSE_DEPTH_FILLS = ("nearest", "triangles")
 LINK_RULES = ("pair", "consistent")
 ASSOCIATION_RULES = ("memory", "naive")
+OBJECT_SCALES = ("camera", "own")
 
 
 def _flat(default: Any, name: str) -> Any:
@@ -164,6 +165,9 @@ class MemoryConfig:
     discard_incoherent: bool = _flat(True, "gom_discard_incoherent")
     merge_iou: float = 0.5  # tracked-mask IoU of two entries at a shared frame to call them one
     merge_min_fraction: float = 0.5  # ... at this fraction of their shared frames
+    # issue 15: entries shorter than min_track_length take part in the merge (True, before) or are
+    # dropped before it (False): docs/bench/plot.md, "The GOM's extras"
+    merge_short: bool = _flat(True, "gom_merge_short")
     relink_distance: float = 2.0  # m; a left entry revives if a detection's 3D centre is this close
     incoherent_max_size: float = 12.0  # m; a fused cloud larger than this is not one object
     incoherent_depth_jump: float = 0.35  # relative depth jump of an entry's centre between matched frames
@@ -203,9 +207,16 @@ class FusionConfig:
     object_min_common: int = 6  # tracked object points shared by two frames to register them
     # issue 15: Sim(3) for the objects' registrations (Eq. 6) alone (PlotConfig.with_scale: both)
     with_scale: bool = _flat(False, "object_with_scale")
+    # where a Sim(3) object registration's scale comes from when the camera's are Sim(3) too: "camera",
+    # the camera's scale of each frame (the depth's scale is one per frame; hundreds of background
+    # points across 50 m fix it, a car's few noisy points do not: docs/bench/plot.md), the rotation and
+    # translation fitted; "own": each pair's Umeyama scale from the object's points (before issue 15)
+    object_scale: str = _flat("camera", "object_scale")
 
     def __post_init__(self) -> None:
         _check_at_least_one(self, "ref_candidates", "object_ransac_iterations")
+        if self.object_scale not in OBJECT_SCALES:
+            _bad(self, "object_scale", f"expected one of {OBJECT_SCALES}")
         _check_positive(self, "object_ransac_threshold")
 
 
@@ -380,7 +391,7 @@ FLAT_ORDER = (
     "projected_max_drift",
     "anchor_visible_faces", "completion", "ground_bottom", "ground_max_gap", "ground_radius", "ground_min_support",
     "ground_inlier", "ground_max_tilt",
-    "gom_association", "camera_with_scale", "object_with_scale",
+    "gom_association", "camera_with_scale", "object_with_scale", "object_scale", "gom_merge_short",
 )
 
 

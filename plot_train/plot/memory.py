@@ -20,7 +20,9 @@ Naive association (``association="naive"``, the paper's contrast to its memory, 
     gap-free, so the pipeline recovers no frame inside them; the preset ``naive_association`` also
     switches off the clean-up below and the projected boxes (``boxes.project_fused``).
 Clean-up after the pass:
-    * ``merge_duplicates``: two entries are one object when the tracked mask of one overlaps
+    * ``merge_duplicates``: (without ``merge_short``, entries spanning fewer than min_track_length
+      frames are dropped first: glued together across their gaps they would make a long track of
+      few observations, boxed in every frame between them) two entries are one object when the tracked mask of one overlaps
       the predicted masks of the other (IoU >= ``merge_iou``) in at least ``merge_min_fraction``
       of the frames where both can be compared; the later entry is merged into the earlier (a frame
       seen by both keeps the higher-scoring detection).
@@ -136,6 +138,8 @@ def run_memory(instances: Sequence[Instances], grounding: Grounding, centres: li
     for s in range(len(instances)):
         _forward_step(s, entries, instances, grounding, centres, boxes, memory, stats)
     if memory.merge_duplicates:
+        if not memory.merge_short:  # fragments the length rule drops are not glued into a long track first
+            entries = _drop_short(entries, len(instances), memory, stats)
         entries = _merge(entries, instances, grounding, boxes, memory.merge_iou, memory.merge_min_fraction, stats)
     kept = _clean_up(entries, len(instances), memory, stats, log)
     tracks = [_to_track(new_id, e, instances, memory.class_vote) for new_id, e in enumerate(kept)]
@@ -208,6 +212,14 @@ def _relink_by_position(s: int, cands: list[_Entry], matched_e: set[int], unmatc
             unmatched.remove(best)
             matched_e.add(cands.index(e))
             stats["relinked"] += 1
+
+
+def _drop_short(entries: list[_Entry], T: int, memory: MemoryConfig, stats: dict[str, int]) -> list[_Entry]:
+    """The entries spanning at least min(``min_track_length``, T) frames (the others counted as short)."""
+    need = min(memory.min_track_length, T)
+    kept = [e for e in entries if max(e.obs) - min(e.obs) + 1 >= need]
+    stats["short"] += len(entries) - len(kept)
+    return kept
 
 
 def _clean_up(entries: list[_Entry], T: int, memory: MemoryConfig, stats: dict[str, int],

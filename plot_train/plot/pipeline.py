@@ -42,6 +42,7 @@ from plot_train.plot.ground import GroundPlane, frame_ground_planes
 from plot_train.plot.grounding import Grounding, ground_window
 from plot_train.plot.memory import ObjectTrack, detection_centres, run_memory
 from plot_train.plot.motion import (
+    ObjectPoints,
     car_rear_score,
     creep_heading,
     ego_heading,
@@ -387,13 +388,44 @@ def _track_clouds(tr: ObjectTrack, wp: WindowPerception, track_depths: np.ndarra
                            for t, k in tr.observations.items()]).astype(np.int64)
     op = object_points(qidx, g.tracks.tracks, g.tracks.visibility, track_depths, K, masks_at)
     lifted = {t: _lift(m, wp.depths[t], K, config.fusion, rng) for t, m in masks_at.items()}
-    fused = fuse_object(op, tr.observations, span, lifted, config.fusion, config.outliers,
-                        with_scale=config.object_sim3, seed=config.seed + 1000 * tr.track_id, cam_to_ref=cam_to_ref)
+    seed = config.seed + 1000 * tr.track_id
+    if config.object_sim3 and config.camera_sim3 and config.fusion.object_scale == "camera":
+        fused = _fuse_in_camera_scale(op, tr.observations, span, lifted, cam_to_ref, config, seed)
+    else:
+        fused = fuse_object(op, tr.observations, span, lifted, config.fusion, config.outliers,
+                            with_scale=config.object_sim3, seed=seed, cam_to_ref=cam_to_ref)
     if config.fusion.enabled:
         clouds = {t: fused.points_in(t) for t in span if t in fused.to_ref}
     else:
         clouds = {t: remove_outliers(p, config.outliers) for t, p in lifted.items()}
     return fused, {t: c for t, c in clouds.items() if len(c)}
+
+
+def camera_scales(cam_to_ref: np.ndarray) -> np.ndarray:
+    """(T,) the scale of each camera registration (T,4,4): s_t = cbrt(det(R)) of cam_to_ref[t]'s 3x3
+    (1 under SE(3)); s_t x frame t's points are in the reference frame's depth scale."""
+    return np.cbrt(np.maximum(np.linalg.det(np.asarray(cam_to_ref, float)[:, :3, :3]), 1e-12))
+
+
+def _fuse_in_camera_scale(op: ObjectPoints, observations: dict[int, int], span: list[int],
+                          lifted: dict[int, np.ndarray], cam_to_ref: np.ndarray, config: PlotConfig,
+                          seed: int) -> FusedObject:
+    """Eq. 6 and 8 with the camera's Sim(3) scale (``fusion.object_scale="camera"``): every frame's
+    object points (camera t, m) are scaled by s_t (:func:`camera_scales`) about the camera centre,
+    where a per-frame depth scale acts, registered with SE(3) and fused; the returned ``to_ref[t]``
+    maps camera t's own points (so ``points_in(t)`` is in frame t's depth scale, as its depth map)."""
+    s = camera_scales(cam_to_ref)
+    op_s = dataclasses.replace(op, points=op.points * s[:, None, None])
+    lifted_s = {t: p * s[t] for t, p in lifted.items()}
+    cam_s = np.array(cam_to_ref, float)
+    cam_s[:, :3, :3] /= s[:, None, None]
+    fused = fuse_object(op_s, observations, span, lifted_s, config.fusion, config.outliers, with_scale=False,
+                        seed=seed, cam_to_ref=cam_s)
+    # to_ref[t] = S_r^-1 @ M @ S_t maps camera t's own points to camera r's own (scale s_t / s_r)
+    S = {t: np.diag([s[t], s[t], s[t], 1.0]) for t in range(len(s))}
+    r = fused.ref
+    to_ref = {t: np.diag([1 / s[r]] * 3 + [1.0]) @ M @ S[t] for t, M in fused.to_ref.items()}
+    return dataclasses.replace(fused, points_ref=fused.points_ref / s[r], to_ref=to_ref, frame_points=lifted)
 
 
 def _lift(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, fusion: FusionConfig,

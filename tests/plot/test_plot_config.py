@@ -58,6 +58,7 @@ FLAT_DEFAULTS_BEFORE_SECTIONS = {
     "ground_radius": 5.0, "ground_min_support": 20, "ground_inlier": 0.1, "ground_max_tilt": 10.0,
     # issue 15, appended: the naive-association arm of the GOM ablation, Sim(3) per registration
     "gom_association": "memory", "camera_with_scale": False, "object_with_scale": False,
+    "object_scale": "camera", "gom_merge_short": True,
 }
 
 
