@@ -49,11 +49,9 @@ class Context:
     def bench(self):
         """(sequences, ground-truth LabelSet, moving flags, frame names) of the validation set."""
         if self._bench is None:
-            from plot_train.ablation.bench_set import ground_truth, load_bench
+            from plot_train.ablation.bench_set import ground_truth, load_validation_set
 
-            w = self.config.world
-            seqs = load_bench(self.worlds, w.seeds, w.sequences_per_seed, frames=w.frames, width=w.width,
-                              height=w.height, n_objects=w.n_objects, log=self.log)
+            seqs = load_validation_set(self.worlds, self.config.world, log=self.log)
             gt, moving, names = ground_truth(seqs)
             self._bench = (seqs, gt, moving, names)
         return self._bench
@@ -402,8 +400,8 @@ def run_table(name: str, ctx: Context) -> dict:
                       "gt_car_labels": int((gt.type_lower == "car").sum())}
         preset = ctx.config.preset if name != "noise" else "per row"
         what = (f"Cells: ours (paper). Ours: raw PLOT labels, Car, KITTI AP R40 %, on {len(names)} frames of "
-                f"{len(seqs)} synthetic sequences (seeds {list(w.seeds)}, {w.frames} frames, {w.width}x{w.height}, "
-                f"{w.n_objects} objects, sim perception preset {preset}), windows of {ctx.config.window} frames"
+                f"{len(seqs)} synthetic sequences ({w.describe()}, sim perception preset {preset}), windows of "
+                f"{ctx.config.window} frames"
                 f"{quick}.")
     head = [f"## {name} ({TABLES[name]})", "", what, "", f"Command: `{ctx.command}` ({date}, {seconds:.0f} s)", ""]
     text = "\n".join(head) + "\n" + md + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
