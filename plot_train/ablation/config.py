@@ -63,7 +63,8 @@ class WorldSpec:
         count = self.n_objects if self.scene == "classic" else self.density
         parts = []
         if self.seeds:
-            parts.append(f"{len(self.seeds)} {self.scene} worlds (seeds {list(self.seeds)}, "
+            plural = "s" if len(self.seeds) > 1 else ""
+            parts.append(f"{len(self.seeds)} {self.scene} world{plural} (seeds {list(self.seeds)}, "
                          f"{self.sequences_per_seed} x {self.frames} frames, {what} {count})")
         r = self.replay
         if r.sequences:
