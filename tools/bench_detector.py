@@ -16,6 +16,17 @@ adds torch.profiler's top-N operator table of the new variant's steps (where the
 
     OMP_NUM_THREADS=2 .venv/bin/python tools/bench_detector.py --configs --ab-config configs/monodetr_small.yaml \
         --ab channels_last fused_optimizer --batch 4 --iters 5 --profile 15
+
+End to end (``--ab-fit DIR``): the real training loop instead of the bare step: a Lightning fit of
+``--iters`` batches (one epoch, no validation) on the KITTI-layout folder DIR (split ``all``) with
+the real DataLoader (decode, augmentation, targets, labels), old and new each as whole runs,
+alternated ``--reps`` times (old, new, old, new) after one untimed warm-up fit, so that neither's DataLoader workers prefetch
+during the other's steps; images/s over the training epoch (data loading + step + Lightning's
+bookkeeping), the last logged loss of each. ``--ab-workers N`` gives the new variant N DataLoader
+workers (the old one keeps the config's ``data.num_workers``).
+
+    OMP_NUM_THREADS=1 .venv/bin/python tools/bench_detector.py --ab fused_optimizer --ab-workers 1 \
+        --ab-fit ../shared/data/kitti_object_tiny/training --batch 4 --iters 6 --reps 2
 """
 
 from __future__ import annotations
@@ -166,6 +177,68 @@ def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profil
         print("\n" + prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=profile))
 
 
+def _fit_images_per_s(cfg, iters: int) -> tuple[float, float, float]:
+    """One Lightning fit of ``iters`` training batches (one epoch, no validation) -> (images/s over
+    the training epoch, its seconds, the last logged train/loss)."""
+    import tempfile
+
+    import lightning as L
+
+    from plot_train.train.build import build_datamodule, build_module, build_trainer
+
+    class EpochTimer(L.Callback):
+        def on_train_epoch_start(self, trainer, pl_module) -> None:
+            self.t0 = time.perf_counter()
+
+        def on_train_epoch_end(self, trainer, pl_module) -> None:
+            self.seconds = time.perf_counter() - self.t0
+
+    L.seed_everything(cfg.seed, workers=True, verbose=False)
+    dm, module = build_datamodule(cfg), build_module(cfg)
+    with tempfile.TemporaryDirectory() as out:
+        trainer = build_trainer(cfg, out, progress=False, limit_train_batches=iters)
+        timer = EpochTimer()
+        trainer.callbacks.insert(0, timer)  # first: the checkpoint written at the epoch's end is not timed
+        trainer.fit(module, datamodule=dm)
+    n_images = min(iters * cfg.data.batch_size, len(dm.train_dataset))
+    return n_images / timer.seconds, timer.seconds, float(trainer.callback_metrics["train/loss"])
+
+
+def run_ab_fit(config_path: str, switches: list[str], workers: int | None, data_root: str, batch: int, iters: int,
+               reps: int) -> None:
+    """Old vs new through the real training loop (see the module docstring); prints a markdown table."""
+    import dataclasses
+
+    import torch
+
+    from plot_train.train.config import SpeedConfig, load_config
+
+    base = load_config(config_path)
+    no_val = dataclasses.replace(base.trainer, max_epochs=1, check_val_every_n_epoch=2, accelerator="cpu", devices="1")
+    data = dataclasses.replace(base.data, root=data_root, train_split="all", val_split="all", batch_size=batch)
+    old = dataclasses.replace(base, data=data, trainer=no_val, speed=SpeedConfig())
+    new_data = data if workers is None else dataclasses.replace(data, num_workers=workers)
+    new = dataclasses.replace(old, data=new_data, speed=SpeedConfig(**dict.fromkeys(switches, True)))
+    _fit_images_per_s(old, 1)  # untimed: the process's first fit pays one-off set-up (imports, kernels)
+    load0 = os.getloadavg()[0]
+    got: dict = {"old": [], "new": []}
+    for _ in range(reps):
+        for name, cfg in (("old", old), ("new", new)):
+            got[name].append(_fit_images_per_s(cfg, iters))
+    print("| variant | speed switches | DataLoader workers | images/s over the training epoch (median) | "
+          "epoch seconds | last train/loss |")
+    print("|---|---|---|---|---|---|")
+    for name, cfg in (("old", old), ("new", new)):
+        sw = ", ".join(switches) if name == "new" and switches else "(none)"
+        rate = statistics.median(r[0] for r in got[name])
+        print(f"| {name} | {sw} | {cfg.data.num_workers} | {rate:.2f} | "
+              f"{', '.join(f'{r[1]:.1f}' for r in got[name])} | {', '.join(f'{r[2]:.4f}' for r in got[name])} |")
+    ratio = statistics.median(r[0] for r in got["new"]) / statistics.median(r[0] for r in got["old"])
+    print(f"\nnew / old images/s: {ratio:.2f}x; {config_path} on {data_root}, batch {batch}, {iters} batches per "
+          f"fit, {reps} fits each (alternated), torch threads {torch.get_num_threads()}, load average {load0:.1f} at "
+          f"the start, {os.getloadavg()[0]:.1f} at the end ({os.cpu_count()} CPUs)")
+
+
 def overfit_curve(steps: int) -> tuple[list[tuple], dict]:
     import tempfile
 
@@ -197,8 +270,15 @@ def main() -> int:
                    help="old vs new in one run: the speed: switches the new variant turns on")
     p.add_argument("--ab-config", default="configs/monodetr_small.yaml")
     p.add_argument("--profile", type=int, default=0, help="with --ab: top-N operator table of the new variant")
+    p.add_argument("--ab-fit", default=None, metavar="DIR",
+                   help="with --ab: old vs new through Lightning fits on this KITTI folder (real DataLoader)")
+    p.add_argument("--ab-workers", type=int, default=None, help="with --ab-fit: the new variant's DataLoader workers")
+    p.add_argument("--reps", type=int, default=2, help="with --ab-fit: fits per variant")
     p.add_argument("--_child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args()
+    if a.ab is not None and a.ab_fit:
+        run_ab_fit(a.ab_config, a.ab, a.ab_workers, a.ab_fit, a.batch, a.iters, a.reps)
+        return 0
     if a.ab is not None:
         run_ab(a.ab_config, a.ab, a.batch, a.iters, a.profile)
         return 0

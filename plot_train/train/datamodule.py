@@ -13,6 +13,26 @@ from plot_train.train.kitti_dataset import KittiDetectionDataset, LabelSource, c
 from plot_train.train.pseudo_dataset import PseudoLabelDataset, WindowedLabelSource
 
 
+class EpochPermutation(torch.utils.data.Sampler):
+    """A fresh ``randperm(n, generator)`` per pass, drawn when the pass starts.
+
+    ``RandomSampler(generator=g)`` draws a second, empty permutation from ``g`` when it is iterated
+    past its end. Lightning stops a main-process loader at its known length, DataLoader workers
+    prefetch to the end: so ``data.num_workers`` > 0 used to shift ``g`` by one draw per epoch and
+    train on another order from the second epoch on. Here the draws are the same either way, and
+    those of a main-process run with ``RandomSampler`` (every earlier run's order is kept;
+    tests/detector/test_speed_switches.py)."""
+
+    def __init__(self, n: int, generator: torch.Generator) -> None:
+        self.n, self.generator = int(n), generator
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        yield from torch.randperm(self.n, generator=self.generator).tolist()
+
+
 class KittiDataModule(L.LightningDataModule):
     """cfg: the training config (data / augment / seed sections); train_label_source replaces
     ``label_2`` for training (pseudo-labels); validation always reads ``label_2`` unless
@@ -58,9 +78,11 @@ class KittiDataModule(L.LightningDataModule):
         d = self.cfg.data
         g = torch.Generator()
         g.manual_seed(self.cfg.seed)
-        return torch.utils.data.DataLoader(ds, batch_size=d.batch_size, shuffle=shuffle, num_workers=d.num_workers,
-                                           collate_fn=collate, generator=g, drop_last=False,
-                                           persistent_workers=False)
+        # Not persistent: each epoch's workers are forked after SetEpochCallback set the epoch (a
+        # persistent worker would keep the first epoch's augmentation draws).
+        return torch.utils.data.DataLoader(ds, batch_size=d.batch_size, sampler=EpochPermutation(len(ds), g)
+                                           if shuffle else None, num_workers=d.num_workers, collate_fn=collate,
+                                           generator=g, drop_last=False, persistent_workers=False)
 
     def train_dataloader(self):
         return self._loader(self.train_dataset, True)

@@ -118,3 +118,54 @@ def test_speed_flags_override_the_config():
     assert cfg.speed.channels_last and not cfg.speed.fused_optimizer
     with pytest.raises(SystemExit):
         p.parse_args(["--channels-last", "maybe"])
+
+
+@pytest.mark.slow
+def test_dataloader_workers_give_the_same_training_batches(synthetic_kitti, tmp_path, monkeypatch):
+    """``data.num_workers`` > 0 (the data set's decode / augmentation / targets off the main process)
+    trains on exactly the batches of ``num_workers`` 0, in every epoch: the shuffle order comes from
+    the loader's seeded generator in the main process (``EpochPermutation``: the same draws however
+    far workers prefetch) and each augmentation draw from (seed, epoch, index); Lightning calls
+    ``on_train_epoch_start`` (which sets the epoch) before it forks the epoch's workers. And the
+    order is the one that ``RandomSampler`` (``shuffle=True``, before this sampler) gave without
+    workers, so earlier runs keep their data order."""
+    import dataclasses
+
+    import lightning as L
+
+    from plot_train.train import datamodule
+    from plot_train.train.build import build_datamodule, build_module, build_trainer
+
+    class Record(L.Callback):
+        def __init__(self) -> None:
+            self.seen: list[tuple] = []
+
+        def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+            self.seen.append((trainer.current_epoch, tuple(batch.frame_ids), batch.images.clone(),
+                              [t.boxes.clone() for t in batch.targets]))
+
+    def fit(workers: int) -> list[tuple]:
+        cfg = _cfg(synthetic_kitti)
+        cfg = dataclasses.replace(cfg, data=dataclasses.replace(cfg.data, batch_size=2, num_workers=workers),
+                                  trainer=dataclasses.replace(cfg.trainer, max_epochs=2, check_val_every_n_epoch=3,
+                                                              accelerator="cpu", devices="1"))
+        L.seed_everything(0, verbose=False)
+        trainer = build_trainer(cfg, tmp_path / f"w{workers}-{len(list(tmp_path.iterdir()))}", progress=False)
+        rec = Record()
+        trainer.callbacks.insert(0, rec)
+        trainer.fit(build_module(cfg), datamodule=build_datamodule(cfg))
+        return rec.seen
+
+    runs = {w: fit(w) for w in (0, 1)}
+    with monkeypatch.context() as m:
+        m.setattr(datamodule, "EpochPermutation", lambda n, g: torch.utils.data.RandomSampler(range(n), generator=g))
+        before = fit(0)
+    assert [s[:2] for s in runs[0]] == [s[:2] for s in runs[1]] == [s[:2] for s in before] and len(runs[0]) == 4
+    for (_, _, img0, box0), (_, _, img1, box1) in zip(runs[0], runs[1]):
+        assert torch.equal(img0, img1)
+        assert all(torch.equal(a, b) for a, b in zip(box0, box1))
+    per_epoch = [{fid: img[i] for e, fids, img, _ in runs[0] if e == epoch for i, fid in enumerate(fids)}
+                 for epoch in (0, 1)]
+    # each epoch draws new augmentations of the same frames (else equal batches would say little)
+    assert per_epoch[0].keys() == per_epoch[1].keys()
+    assert any(not torch.equal(per_epoch[0][f], per_epoch[1][f]) for f in per_epoch[0])
