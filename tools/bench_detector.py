@@ -20,8 +20,8 @@ adds torch.profiler's top-N operator table of the new variant's steps (where the
 End to end (``--ab-fit DIR``): the real training loop instead of the bare step: a Lightning fit of
 ``--iters`` batches (one epoch, no validation) on the KITTI-layout folder DIR (split ``all``) with
 the real DataLoader (decode, augmentation, targets, labels), old and new each as whole runs,
-alternated ``--reps`` times (old, new, old, new) after one untimed warm-up fit, so that neither's DataLoader workers prefetch
-during the other's steps; images/s over the training epoch (data loading + step + Lightning's
+alternated ``--reps`` times (old, new, old, new) after one untimed warm-up fit, so that neither's
+DataLoader workers prefetch during the other's steps; images/s over the training epoch (data loading + step + Lightning's
 bookkeeping), the last logged loss of each. ``--ab-workers N`` gives the new variant N DataLoader
 workers (the old one keeps the config's ``data.num_workers``).
 
@@ -146,6 +146,7 @@ def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profil
 
     cfg_all = load_config(config_path)
     variants = {"old": _ab_variant(cfg_all, {}, batch), "new": _ab_variant(cfg_all, dict.fromkeys(switches, True), batch)}
+    load0 = os.getloadavg()[0]
     wall: dict = {k: [] for k in variants}
     cpu: dict = {k: [] for k in variants}
     losses: dict = {k: [] for k in variants}
@@ -165,7 +166,8 @@ def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profil
               f"{', '.join(f'{v:.4f}' for v in losses[name])} |")
     ratio = statistics.median(wall["old"]) / statistics.median(wall["new"])
     print(f"\nnew / old images/s: {ratio:.2f}x; {config_path}, batch {batch}, {iters} interleaved steps each after one "
-          f"warm-up, torch threads {torch.get_num_threads()}, load average {os.getloadavg()[0]:.1f} at the end "
+          f"warm-up, torch threads {torch.get_num_threads()}, load average {load0:.1f} at the start, "
+          f"{os.getloadavg()[0]:.1f} at the end "
           f"({os.cpu_count()} CPUs)")
     if profile:
         from torch.profiler import ProfilerActivity
