@@ -20,8 +20,10 @@ class EpochPermutation(torch.utils.data.Sampler):
     past its end. Lightning stops a main-process loader at its known length, DataLoader workers
     prefetch to the end: so ``data.num_workers`` > 0 used to shift ``g`` by one draw per epoch and
     train on another order from the second epoch on. Here the draws are the same either way, and
-    those of a main-process run with ``RandomSampler`` (every earlier run's order is kept;
-    tests/detector/test_speed_switches.py)."""
+    those of a main-process run with ``RandomSampler`` (every earlier single-process run's order is
+    kept; tests/detector/test_speed_switches.py). Under DDP Lightning wraps this sampler
+    (``DistributedSamplerWrapper``: each rank a share of the same permutation) where it replaced
+    ``RandomSampler`` by a ``DistributedSampler``, so a DDP run's order differs from before."""
 
     def __init__(self, n: int, generator: torch.Generator) -> None:
         self.n, self.generator = int(n), generator
