@@ -40,13 +40,21 @@ from plot_train.data.synthetic.world import (
 )
 from plot_train.geometry.rotations import wrap_angle
 
-PED_MEDIAN_M = 7.0  # median distance ahead at which pedestrians are placed (see module docstring)
+PED_GROUPS = 5.0  # mean number of pedestrian groups per sequence (Poisson)
+PED_CROSSING = 0.15  # chance that a pedestrian group is crossing the road
+PED_AT_CAR = 0.35  # chance that a pedestrian group off the crosswalk stands / walks beside a parked row
+PED_MEDIAN_M = 5.0  # median distance ahead at which pedestrians are placed (see module docstring)
 JUNCTION_CLEAR = 9.0  # m of road on each side of a junction's centre without parking or queue
 EGO_SPEED_FACTOR = 0.45  # city traffic: the ego drives at 0.45x the classic profile (0-6.75 m/s)
 # street furniture in the parking strip: kind -> (probability, radius range m, height range m); a
 # tree's height is its trunk's (crown above), a bush is a planter / hedge piece, a pole a lamp or sign post
 PROP_KINDS = {"tree": (0.4, (0.15, 0.35), (2.6, 3.6)), "pole": (0.25, (0.06, 0.15), (3.5, 7.0)),
               "bush": (0.35, (0.35, 0.7), (0.8, 1.3))}
+QUEUE_STAGGER = (0.2, 0.8)  # m off the lane centre, alternating sides, of each car in a queue
+PLATOON_GAP = (2.0, 9.0)  # m bumper to bumper in a moving platoon (city speeds)
+ROW_CARS = (4, 9)  # cars per parked row: integers in [4, 9)
+ROW_GAP = (8.0, 36.0)  # m of kerb between parked rows (scaled by 1 / density)
+ROW_END_PROP = 0.8  # chance of a tree or planter just before / after a row of aligned bays
 PROP_IN_GAP = 0.9  # chance of a prop in a bumper gap wide enough for it (>= 1.0 m)
 PROP_SPACING = (4.0, 10.0)  # m between props along a parking strip's empty stretches (between rows)
 
@@ -84,13 +92,16 @@ def _path(road: Road, ss, oo, backwards: bool, T: int, yaw_jitter: float = 0.0):
     return x, z, wrap_angle(ry + yaw_jitter)
 
 
-def _prop(rng, road, s, o, T, kind=None):
-    """A street-furniture candidate ("Prop", kind, (height, 2 r, 2 r), x, z, ry) at road (s, o)."""
+def _prop(rng, road, s, o, T, kind=None, r_max=np.inf):
+    """A street-furniture candidate ("Prop", kind, (height, 2 r, 2 r), x, z, ry) at road (s, o), of
+    radius at most ``r_max`` m (a kind too wide for it is replaced by a post)."""
     if kind is None:
         kinds = list(PROP_KINDS)
         kind = str(rng.choice(kinds, p=[PROP_KINDS[k][0] for k in kinds]))
+    if PROP_KINDS[kind][1][0] > r_max:
+        kind = "pole"
     _, (r0, r1), (h0, h1) = PROP_KINDS[kind]
-    r, h = float(rng.uniform(r0, r1)), float(rng.uniform(h0, h1))
+    r, h = float(rng.uniform(r0, max(r0, min(r1, r_max)))), float(rng.uniform(h0, h1))
     return ("Prop", kind, np.array([h, 2 * r, 2 * r]), *_path(road, s, o, False, T))
 
 
@@ -119,7 +130,10 @@ def _parked_rows(rng, road, side, T, s_lo, s_hi, s_j, density):
     # on the left kerb most cars face the oncoming direction (they parked from that lane)
     usual_back = side < 0
     while s < s_hi:
-        n_row = int(rng.integers(2, 6))
+        n_row = int(rng.integers(*ROW_CARS))
+        if style == "aligned" and rng.random() < ROW_END_PROP:  # the tree pit / planter that bounds the bay
+            out.append(_prop(rng, road, s - 1.1 - rng.uniform(0.0, 1.0), side * (edge - rng.uniform(0.7, 1.4)), T,
+                             str(rng.choice(["tree", "bush"]))))
         for _ in range(n_row):
             dims = _sample_dims(rng, "Car")
             prop_at = None
@@ -141,9 +155,14 @@ def _parked_rows(rng, road, side, T, s_lo, s_hi, s_j, density):
             if abs(s - s_j) > JUNCTION_CLEAR and s < s_hi and rng.random() < density:
                 out.append(("Car", "parked", dims, *_path(road, s, o, back, T, jitter)))
             if prop_at is not None and abs(prop_at - s_j) > JUNCTION_CLEAR:
-                out.append(_prop(rng, road, prop_at, side * (edge - rng.uniform(0.6, 1.4)), T))
+                # sized to fit the gap with the cars' clearance, so it never pushes the next car out
+                out.append(_prop(rng, road, prop_at, side * (edge - rng.uniform(0.6, 1.4)), T,
+                                 r_max=(gap - 2 * 0.1 - 2 * 0.05) / 2 - 0.02))
             s += step
-        s_next = s + float(rng.uniform(12.0, 55.0)) / max(density, 0.2)
+        if style == "aligned" and rng.random() < ROW_END_PROP:
+            out.append(_prop(rng, road, s - step + dims[2] / 2 + 1.1 + rng.uniform(0.0, 1.0),
+                             side * (edge - rng.uniform(0.7, 1.4)), T, str(rng.choice(["tree", "bush"]))))
+        s_next = s + float(rng.uniform(*ROW_GAP)) / max(density, 0.2)
         out += _strip_props(rng, road, side, T, s + 1.0, min(s_next, s_hi) - 1.0, s_j)
         s = s_next
     return out
@@ -170,13 +189,18 @@ def _queue(rng, road, T, s_front, direction, s_stop, n_max):
     for lane in range(road.half_lanes):
         s = s_front
         o = direction * LANE_WIDTH * (lane + 0.5)
+        sign = float(rng.choice([-1.0, 1.0]))
         for _ in range(int(rng.integers(1, n_max + 1))):
             dims = _sample_dims(rng, "Car")
             s -= direction * dims[2] / 2
             if (s - s_stop) * direction < dims[2] / 2:
                 break
-            out.append(("Car", "queued", dims, *_path(road, s, o + rng.uniform(-0.6, 0.6), direction < 0, T,
-                                                      np.deg2rad(rng.normal(0, 1.5)))))
+            # waiting cars stagger within their lane (left / right of the one ahead): the one
+            # behind stays partly visible, as in real queues
+            sign = -sign
+            o_k = o + sign * rng.uniform(*QUEUE_STAGGER)
+            out.append(("Car", "queued", dims, *_path(road, s, o_k, direction < 0, T,
+                                                      np.deg2rad(rng.normal(0, 2.5)))))
             s -= direction * (dims[2] / 2 + rng.uniform(1.5, 3.5))
     return out
 
@@ -213,24 +237,33 @@ def _pedestrians(rng, road, t, s_ego, s_j):
     T = len(t)
     out = []
     s_c, k = _seen_at(rng, s_ego, PED_MEDIAN_M, 0.45, 4.0, 60.0)
-    n = int(rng.choice([1, 2, 3], p=[0.55, 0.3, 0.15]))
-    if s_j is not None and rng.random() < 0.2:  # crossing the road on the crosswalk before the junction
+    n = int(rng.choice([1, 2, 3], p=[0.8, 0.15, 0.05]))
+    if rng.random() < PED_CROSSING:
+        # crossing the road: on the junction's crosswalk when the junction is near where the camera
+        # sees the group, else mid-block (between parked cars), so crossers keep KITTI's distances
+        s_x = s_j - JUNCTION_CLEAR + 2.0 if s_j is not None and abs(s_j - JUNCTION_CLEAR - s_c) < 10.0 else s_c
         d = int(rng.choice([-1, 1]))
         v = rng.uniform(0.9, 1.6)
         half = abs(road.edge(1)) + 2.0
         o0 = -d * half + d * rng.uniform(0.0, 2 * half)
         for i in range(n):
             dims = _sample_dims(rng, "Pedestrian")
-            ss = np.full(T, s_j - JUNCTION_CLEAR + 2.0 + 0.9 * i)
+            ss = np.full(T, s_x + 0.9 * i)
             oo = np.clip(o0 + d * v * (t - t[k]) + rng.uniform(-0.4, 0.4), -half - 3, half + 3)
             x, z, h = road_to_world(road, ss, oo)
             out.append(("Pedestrian", "walking", dims, x, z, wrap_angle(h + d * np.pi / 2)))
         return out
     side = int(rng.choice([-1, 1]))
     edge = abs(road.edge(side))
-    walking = rng.random() < 0.7
+    at_car = road.park_style[0 if side < 0 else 1] != "none" and rng.random() < PED_AT_CAR
+    walking = rng.random() < (0.3 if at_car else 0.7)
     v = rng.uniform(0.8, 1.7) * rng.choice([-1.0, 1.0]) if walking else 0.0
-    o_c = edge + rng.uniform(0.8, max(0.9, road.sidewalk - 0.6))
+    if at_car:  # on the road beside the parked row (at a car door, loading, walking to a car)
+        o_c = edge - road.park_width[0 if side < 0 else 1] - rng.uniform(0.35, 0.8)
+        n = min(n, 2)
+        v *= 0.5
+    else:
+        o_c = edge + rng.uniform(0.8, max(0.9, road.sidewalk - 0.6))
     for i in range(n):
         dims = _sample_dims(rng, "Pedestrian")
         ss = s_c + 1.0 * i + v * (t - t[k])
@@ -264,8 +297,9 @@ def _traffic(rng, road, t, s_ego, o_ego):
         for _ in range(int(rng.integers(1, 4))):
             dims = _sample_dims(rng, "Car")
             ss = s_c + s - v * (t - t[k])
-            out.append(("Car", "moving", dims, *_path(road, ss, -LANE_WIDTH * (lane + 0.5), True, T)))
-            s += dims[2] + rng.uniform(3.0, 15.0)
+            o = -LANE_WIDTH * (lane + 0.5) + rng.uniform(-0.4, 0.4)
+            out.append(("Car", "moving", dims, *_path(road, ss, o, True, T)))
+            s += dims[2] + rng.uniform(*PLATOON_GAP)
     if rng.random() < 0.5:  # a leader in the ego lane at a slowly varying gap
         dims = _sample_dims(rng, "Car")
         gap = rng.uniform(8.0, 30.0) + 2.5 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
@@ -288,14 +322,14 @@ def _candidates(rng, cfg, road, t, s_ego, o_ego, s_j):
     for side in (1, -1):
         cands += _parked_rows(rng, road, side, T, s_lo, s_hi - 40.0, s_j if s_j is not None else -1e9, dens)
     if s_j is not None:
-        cands += _queue(rng, road, T, s_j - JUNCTION_CLEAR, +1, float(s_ego[-1]) + 7.0, int(round(4 * dens)))
+        cands += _queue(rng, road, T, s_j - JUNCTION_CLEAR, +1, float(s_ego[-1]) + 7.0, int(round(3 * dens)))
         if rng.random() < 0.5:
             cands += _queue(rng, road, T, s_j + JUNCTION_CLEAR, -1, s_j + 40.0, int(round(3 * dens)))
         cands += _crossing(rng, road, t, s_j)
     if rng.random() < 0.6:
         cands += _double_parked(rng, road, T, s_lo + 20.0, s_hi - 20.0)
     cands += _traffic(rng, road, t, s_ego, o_ego)
-    for _ in range(int(rng.poisson(4.0 * dens))):
+    for _ in range(int(rng.poisson(PED_GROUPS * dens))):
         cands += _pedestrians(rng, road, t, s_ego, s_j)
     for _ in range(int(rng.poisson(0.8 * dens))):
         cands += _cyclist(rng, road, t, s_ego)
@@ -319,7 +353,8 @@ def place_dense_agents(rng, cfg, road, s_ego, o_ego, ex, ez, ego_yaw, s_j) -> tu
     for cls, kind, dims, x, z, ry in _candidates(rng, cfg, road, t, s_ego, o_ego, s_j):
         x, z = np.asarray(x, float), np.asarray(z, float)
         ry = np.broadcast_to(np.asarray(ry, float), (T,)).copy()
-        margin = {"Car": 0.25, "Prop": 0.05}.get(cls, 0.15)
+        # parked cars keep 0.1 m (their bumper gaps are drawn from 0.6 m), moving ones 0.25 m
+        margin = 0.1 if kind == "parked" else {"Car": 0.25, "Prop": 0.05}.get(cls, 0.15)
         fp = _footprint_corners(x, z, ry, dims[2], dims[1], margin)
         if cls == "Prop":
             if not _collides(fp, occupied):
