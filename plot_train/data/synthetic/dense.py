@@ -40,9 +40,9 @@ from plot_train.data.synthetic.world import (
 )
 from plot_train.geometry.rotations import wrap_angle
 
-PED_GROUPS = 5.0  # mean number of pedestrian groups per sequence (Poisson)
+PED_GROUPS = 4.0  # mean number of pedestrian groups per sequence (Poisson)
 PED_CROSSING = 0.15  # chance that a pedestrian group is crossing the road
-PED_AT_CAR = 0.35  # chance that a pedestrian group off the crosswalk stands / walks beside a parked row
+PED_AT_CAR = 0.5  # chance that a pedestrian group off the crosswalk stands / walks beside a parked row
 PED_MEDIAN_M = 5.0  # median distance ahead at which pedestrians are placed (see module docstring)
 JUNCTION_CLEAR = 9.0  # m of road on each side of a junction's centre without parking or queue
 EGO_SPEED_FACTOR = 0.45  # city traffic: the ego drives at 0.45x the classic profile (0-6.75 m/s)
@@ -50,8 +50,9 @@ EGO_SPEED_FACTOR = 0.45  # city traffic: the ego drives at 0.45x the classic pro
 # tree's height is its trunk's (crown above), a bush is a planter / hedge piece, a pole a lamp or sign post
 PROP_KINDS = {"tree": (0.4, (0.15, 0.35), (2.6, 3.6)), "pole": (0.25, (0.06, 0.15), (3.5, 7.0)),
               "bush": (0.35, (0.35, 0.7), (0.8, 1.3))}
-QUEUE_STAGGER = (0.2, 0.8)  # m off the lane centre, alternating sides, of each car in a queue
+QUEUE_STAGGER = (0.1, 0.45)  # m off the lane centre, alternating sides, of each car in a queue
 PLATOON_GAP = (2.0, 9.0)  # m bumper to bumper in a moving platoon (city speeds)
+BUMPER_GAP = (0.6, 2.5)  # m between the bumpers of neighbours in a row of aligned bays
 ROW_CARS = (4, 9)  # cars per parked row: integers in [4, 9)
 ROW_GAP = (8.0, 36.0)  # m of kerb between parked rows (scaled by 1 / density)
 ROW_END_PROP = 0.8  # chance of a tree or planter just before / after a row of aligned bays
@@ -142,7 +143,7 @@ def _parked_rows(rng, road, side, T, s_lo, s_hi, s_j, density):
                 o = side * (edge - 1.15 + rng.uniform(-0.5, 0.3))
                 back = usual_back != (rng.random() < 0.15)
                 jitter = np.deg2rad(rng.normal(0.0, 4.0))
-                gap = rng.uniform(0.6, 2.5)
+                gap = rng.uniform(*BUMPER_GAP)
                 step = dims[2] / 2 + gap
                 if gap >= 1.0 and rng.random() < PROP_IN_GAP:
                     prop_at = s + dims[2] / 2 + gap / 2
@@ -331,7 +332,7 @@ def _candidates(rng, cfg, road, t, s_ego, o_ego, s_j):
     cands += _traffic(rng, road, t, s_ego, o_ego)
     for _ in range(int(rng.poisson(PED_GROUPS * dens))):
         cands += _pedestrians(rng, road, t, s_ego, s_j)
-    for _ in range(int(rng.poisson(0.8 * dens))):
+    for _ in range(int(rng.poisson(1.2 * dens))):
         cands += _cyclist(rng, road, t, s_ego)
     return cands
 
