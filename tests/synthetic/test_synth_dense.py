@@ -161,21 +161,44 @@ def _default_world_realism(tmp_path):
 @pytest.mark.realdata
 @pytest.mark.skipif(not KITTI_LABELS.is_file(), reason=f"no KITTI object labels at {KITTI_LABELS}")
 def test_default_synth_world_meets_kitti_realism(tmp_path):
-    """Issue 15's figures on a 4-sequence world of ``plot-train synth`` defaults (1242 x 375, 60 frames).
-
-    Met on seed 0: objects per frame, car depth median, pedestrian 2D height, the level-2 share.
-    The level-0 / level-1 shares are met on seed 1 (49 / 25 / 26 %) but not on seed 0 (71 / 9 / 21 %
-    against KITTI's 47 / 29 / 22 %): with 4 sequences the shares swing +-10 points between seeds;
-    ``test_..._occlusion_shares`` records seed 0 as a strict xfail (docs/bench/synthetic.md)."""
+    """Issue 15's figures on a 4-sequence world of ``plot-train synth`` defaults (1242 x 375, 60
+    frames, seed 0), every frame: car occlusion shares within 10 points of KITTI's, 4-9 objects per
+    frame, car depth median 20-30 m, pedestrian 2D height median within 30 % (docs/bench/synthetic.md)."""
     ok, ours, kitti = _default_world_realism(tmp_path)
-    met = {k: ok[k] for k in ("objects", "car_depth", "ped_height", "car_occlusion_2")}
-    assert all(met.values()), (met, ours, kitti)
+    assert all(ok.values()), (ok, ours, kitti)
 
 
-@pytest.mark.slow
+def _small_world_realism(scene: str, seed: int = 0) -> dict:
+    """Realism figures of a small world: the 4 sequences of ``plot-train synth`` defaults (60
+    frames each) at 416 x 128, every 6th frame (40 frames), without writing it."""
+    from plot_train.data.synthetic.realism import realism, rendered_frames
+    from plot_train.data.synthetic.writer import sequence_seed
+
+    cfg = WorldConfig(width=416, height=128, frames=60, scene=scene, n_objects=14, threads=1)
+    frames = []
+    for i in range(4):
+        frames += rendered_frames(generate_world(sequence_seed(seed, i), cfg), stride=6)
+    return realism(frames, cfg.height)
+
+
 @pytest.mark.realdata
 @pytest.mark.skipif(not KITTI_LABELS.is_file(), reason=f"no KITTI object labels at {KITTI_LABELS}")
-@pytest.mark.xfail(strict=True, reason="issue 15 open: seed 0 car occlusion 0 / 1 shares 71 / 9 % vs 47 / 29 % (seed 1 meets them)")
-def test_default_synth_world_meets_kitti_occlusion_shares(tmp_path):
-    ok, ours, kitti = _default_world_realism(tmp_path)
-    assert ok["car_occlusion_0"] and ok["car_occlusion_1"], (ours, kitti)
+def test_small_default_world_is_kitti_like_and_a_classic_one_is_not():
+    """The fast check of issue 15's figures: a small dense world lands near KITTI's (tolerance a
+    little wider than the issue's for its 40 frames: occlusion 12 points, car depth 18-30 m), while
+    the classic world of the same size fails the occlusion shares (74 / 19 / 7 %, 95 / 5 / 0 % on
+    its bench), so the check can fail."""
+    from plot_train.data.synthetic.realism import kitti_label_frames, realism
+
+    kitti = realism(kitti_label_frames(KITTI_LABELS))
+    ours = _small_world_realism("dense")
+
+    def occlusion_ok(r):
+        return all(abs(r["car_occlusion"][k] - kitti["car_occlusion"][k]) <= 12.0 for k in range(3))
+
+    assert ours["frames"] == 40 and ours["cars"] > 150 and ours["pedestrians"] > 20
+    assert occlusion_ok(ours), (ours, kitti)
+    assert 4.0 <= ours["objects"] <= 9.0 and 18.0 <= ours["car_depth"] <= 30.0, ours
+    assert abs(ours["ped_height"] / kitti["ped_height"] - 1.0) <= 0.30, (ours, kitti)
+    classic = _small_world_realism("classic")
+    assert not occlusion_ok(classic), classic

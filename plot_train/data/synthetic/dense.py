@@ -1,15 +1,19 @@
 """The ``dense`` scene: KITTI-like traffic around the ego path (``WorldConfig.scene = "dense"``).
 
 What it places (world frame and road coordinates as in :mod:`plot_train.data.synthetic.world`):
-    * rows of parked cars along both kerbs: short rows of 2-5 cars, bumper gaps of 0.6-2.5 m,
-      longer gaps between rows, mostly facing the direction of their side's traffic, some the
-      other way; angled bays on some streets; now and then a car double-parked in the outer lane;
+    * rows of parked cars along both kerbs: rows of ``ROW_CARS`` cars, bumper gaps ``BUMPER_GAP``,
+      ``ROW_GAP`` m of kerb between rows, a tree pit or planter bounding most rows of aligned bays,
+      mostly facing the direction of their side's traffic, some the other way; angled bays on some
+      streets; now and then a car double-parked in the outer lane;
     * a junction ahead on most streets: a queue of stopped cars before it in the ego direction
-      (and on the oncoming side beyond it), cars and cyclists crossing it, pedestrians on its
-      crosswalk; no parking and no facades at its mouth;
-    * oncoming platoons, a leader in the ego lane, traffic in the neighbouring lane;
-    * pedestrians (alone or in groups of 2-3, walking or standing) on the sidewalks and cyclists
-      along the lane edge, placed where the ego camera sees them at KITTI's distances;
+      (and on the oncoming side beyond it), staggered left / right within the lane
+      (``QUEUE_STAGGER``), cars and cyclists crossing it; no parking and no facades at its mouth;
+    * oncoming platoons (``PLATOON_GAP`` m apart), a leader in the ego lane, traffic in the
+      neighbouring lane;
+    * pedestrians (mostly alone, some in groups of 2-3, walking or standing) on the sidewalks,
+      beside the parked rows on the road (``PED_AT_CAR``: at a car door, loading) or crossing the
+      road (``PED_CROSSING``: on the junction's crosswalk when it is near, else mid-block), and
+      cyclists along the lane edge, placed where the ego camera sees them at KITTI's distances;
     * street furniture in the parking strips (:data:`PROP_KINDS`): trees in pits and lamp / sign
       posts in the gaps between parked cars and between rows, the partial occluders of real kerbs.
       They are scenery, not objects: ``World.props`` (rendered as background, never labeled), so a
@@ -18,7 +22,11 @@ What it places (world frame and road coordinates as in :mod:`plot_train.data.syn
 Distances: objects that are not parked are placed relative to where the ego camera is at a
 random frame ("seen at distance d ahead at frame t"): pedestrians at a lognormal d with median
 ``PED_MEDIAN_M`` (KITTI's pedestrians: median depth 14.7 m, median 2D height 88 px at 375 rows;
-tests/synthetic/test_synth_dense.py checks the resulting figures). Every path is rejected when
+59 / 24 / 15 % at occlusion level 0 / 1 / 2; tests/synthetic/test_synth_dense.py checks the
+resulting figures). Occlusion levels are not placed but measured: visible fraction f of each
+object in the instance map (annotate.py; dense rule 0 if f >= 0.9, 1 if f >= 0.65, else 2, f < 0.1
+DontCare: config.OCCLUSION_RULES); the constants above are what moves them, chosen by measurement
+(docs/bench/synthetic.md, "The dense scene"). Every path is rejected when
 its footprint overlaps an earlier one or the ego car at any frame (separating-axis test), so no
 two solids interpenetrate. ``WorldConfig.density`` scales every count.
 """

@@ -85,6 +85,21 @@ def world_sequence_frames(world: str | Path) -> tuple[list[list[KittiObject]], i
     return out, rows
 
 
+def rendered_frames(world, stride: int = 1) -> list[list[KittiObject]]:
+    """The labeled objects (``label_2`` rows, DontCare included) of every ``stride``-th frame of a
+    :class:`~plot_train.data.synthetic.world.World`, rendered and annotated as the writer does,
+    without writing anything (a quick look at a world's figures: realism(frames, world.config.height))."""
+    from plot_train.data.synthetic.annotate import annotate_frame, truth_to_objects
+    from plot_train.data.synthetic.render import Renderer
+
+    renderer = Renderer(world, threads=world.config.threads)
+    out = []
+    for t in range(0, world.frames, stride):
+        truth = annotate_frame(world, renderer, t, renderer.render(t))
+        out.append([o for _, o in truth_to_objects(world, truth)])
+    return out
+
+
 def within_targets(ours: dict, kitti: dict) -> dict[str, bool]:
     """Which of issue 15's targets ``ours`` meets against ``kitti`` (TOLERANCE)."""
     pts = TOLERANCE["car_occlusion_points"]
