@@ -59,6 +59,9 @@ EGO_SPEED_FACTOR = 0.45  # city traffic: the ego drives at 0.45x the classic pro
 PROP_KINDS = {"tree": (0.4, (0.15, 0.35), (2.6, 3.6)), "pole": (0.25, (0.06, 0.15), (3.5, 7.0)),
               "bush": (0.35, (0.35, 0.7), (0.8, 1.3))}
 QUEUE_STAGGER = (0.1, 0.45)  # m off the lane centre, alternating sides, of each car in a queue
+ONCOMING_MEDIAN_M = 40.0  # median distance ahead at which an oncoming platoon is seen (random frame)
+LEADER_GAP = (10.0, 40.0)  # m from the ego camera to the leader in its lane
+NEIGHBOUR_GAP = (10.0, 45.0)  # m ahead of or behind the ego camera of the car in the neighbouring lane
 PLATOON_GAP = (2.0, 9.0)  # m bumper to bumper in a moving platoon (city speeds)
 BUMPER_GAP = (0.6, 2.5)  # m between the bumpers of neighbours in a row of aligned bays
 ROW_CARS = (4, 9)  # cars per parked row: integers in [4, 9)
@@ -301,7 +304,7 @@ def _traffic(rng, road, t, s_ego, o_ego):
     if rng.random() < 0.75:  # oncoming platoon
         lane = int(rng.integers(road.half_lanes))
         v = rng.uniform(5.0, 13.0)
-        s_c, k = _seen_at(rng, s_ego, 25.0, 0.4, 10.0, 60.0)
+        s_c, k = _seen_at(rng, s_ego, ONCOMING_MEDIAN_M, 0.4, 10.0, 60.0)
         s = 0.0
         for _ in range(int(rng.integers(1, 4))):
             dims = _sample_dims(rng, "Car")
@@ -311,12 +314,12 @@ def _traffic(rng, road, t, s_ego, o_ego):
             s += dims[2] + rng.uniform(*PLATOON_GAP)
     if rng.random() < 0.5:  # a leader in the ego lane at a slowly varying gap
         dims = _sample_dims(rng, "Car")
-        gap = rng.uniform(8.0, 30.0) + 2.5 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
+        gap = rng.uniform(*LEADER_GAP) + 2.5 * np.sin(t * rng.uniform(0.1, 0.4) + rng.uniform(0, 6))
         out.append(("Car", "moving", dims, *_path(road, s_ego + gap, o_ego, False, T)))
     if road.half_lanes > 1 and rng.random() < 0.8:  # the neighbouring lane, faster or slower than us
         dims = _sample_dims(rng, "Car")
         v_rel = rng.uniform(-3.0, 3.0)
-        gap = rng.uniform(6.0, 40.0) * rng.choice([-1.0, 1.0])
+        gap = rng.uniform(*NEIGHBOUR_GAP) * rng.choice([-1.0, 1.0])
         lane_o = LANE_WIDTH * 1.5 if o_ego[0] < LANE_WIDTH else LANE_WIDTH * 0.5
         out.append(("Car", "moving", dims, *_path(road, s_ego + gap + v_rel * t, lane_o, False, T)))
     return out
