@@ -186,7 +186,7 @@ def _small_world_realism(scene: str, seed: int = 0) -> dict:
 def test_small_default_world_is_kitti_like_and_a_classic_one_is_not():
     """The fast check of issue 15's figures: a small dense world lands near KITTI's (tolerance a
     little wider than the issue's for its 40 frames: occlusion 12 points, car depth 18-30 m), while
-    the classic world of the same size fails the occlusion shares (74 / 19 / 7 %, 95 / 5 / 0 % on
+    the classic world of the same size fails the occlusion shares (75 / 19 / 6 %, 95 / 5 / 0 % on
     its bench), so the check can fail."""
     from plot_train.data.synthetic.realism import kitti_label_frames, realism
 
