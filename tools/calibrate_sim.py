@@ -136,9 +136,12 @@ def main() -> None:
     rows = [measure(world, pr) for pr in args.presets]
     for r in rows:
         r["ate"] = pose_ate(world, r["preset"]) if args.ate else None
-    count = f"{args.objects} objects" if args.scene == "classic" else "dense scene"
-    print(f"world: {args.sequences} sequences x {args.frames} frames, {args.resolution[0]}x{args.resolution[1]}, "
-          f"{count}, seed {args.seed}")
+    if args.world is not None:  # the generation flags did not make it: name the folder instead
+        print(f"world: {args.world}")
+    else:
+        count = f"{args.objects} objects" if args.scene == "classic" else "dense scene"
+        print(f"world: {args.sequences} sequences x {args.frames} frames, {args.resolution[0]}x{args.resolution[1]}, "
+              f"{count}, seed {args.seed}")
     print()
     print("| preset | depth RMSE m (GT <= 80 m) | AbsRel | camera ATE m per 20-frame window (mean / median) "
           "| recall 0-30 m | recall 30-50 m | recall 50+ m | FP / frame | class flips |")
