@@ -226,12 +226,7 @@ def _clean_up(entries: list[_Entry], T: int, memory: MemoryConfig, stats: dict[s
               log: list[str]) -> list[_Entry]:
     """The entries that span min(``min_track_length``, T) frames and, if checked, are coherent."""
     kept: list[_Entry] = []
-    need = min(memory.min_track_length, T)
-    for e in entries:
-        span = max(e.obs) - min(e.obs) + 1
-        if span < need:
-            stats["short"] += 1
-            continue
+    for e in _drop_short(entries, T, memory, stats):
         if memory.discard_incoherent and _incoherent(e, memory.incoherent_depth_jump):
             stats["incoherent"] += 1
             log.append(f"memory: entry {e.id} discarded: its detections' depth jumps (not one object)")
