@@ -1,4 +1,5 @@
-"""ResNet backbone with four levels (strides 8 / 16 / 32 / 64) projected to ``d_model``."""
+"""torchvision backbone (ResNet or RegNetX) with four levels (strides 8 / 16 / 32 / 64) projected to
+``d_model``."""
 
 from __future__ import annotations
 
@@ -12,8 +13,21 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 
 log = logging.getLogger(__name__)
 
+# Channels of the stride-8 / 16 / 32 outputs. RegNetX (torchvision's ``regnet_x_*``) is the small
+# recipe's CPU option: regnet_x_400mf's body does fwd+bwd ~3x faster than resnet18's here
+# (docs/bench/detector.md, tools/bench_detector.py --configs).
 _CHANNELS = {"resnet18": (128, 256, 512), "resnet34": (128, 256, 512),
-             "resnet50": (512, 1024, 2048), "resnet101": (512, 1024, 2048)}
+             "resnet50": (512, 1024, 2048), "resnet101": (512, 1024, 2048),
+             "regnet_x_400mf": (64, 160, 400), "regnet_x_800mf": (128, 288, 672)}
+
+
+def _groups(channels: int) -> int:
+    """GroupNorm groups: 32 (every ResNet width divides), else the largest of 16 / 8 / 4 / 2 that
+    divides ``channels`` (RegNetX widths are multiples of 8 or 16, e.g. 400)."""
+    for g in (32, 16, 8, 4, 2):
+        if channels % g == 0:
+            return g
+    return 1
 
 
 def _norm_layer(norm: str):
@@ -22,16 +36,18 @@ def _norm_layer(norm: str):
     if norm == "batch_norm":
         return nn.BatchNorm2d
     if norm == "group_norm":
-        return lambda c: nn.GroupNorm(32, c)
+        return lambda c: nn.GroupNorm(_groups(c), c)
     raise ValueError(f"model.backbone.norm must be frozen_bn, batch_norm or group_norm, got {norm!r}")
 
 
-class ResNetBackbone(nn.Module):
-    """torchvision ResNet; returns layer2 / layer3 / layer4 (strides 8 / 16 / 32).
+class Backbone(nn.Module):
+    """torchvision ResNet (layer2 / layer3 / layer4) or RegNetX (trunk block2 / block3 / block4):
+    feature maps at strides 8 / 16 / 32.
 
     ``weights=None`` always (nothing can be downloaded); ``pretrained_path`` loads a local
     torchvision state_dict. MonoDETR (``backbone.py``) trains layer2-4 and freezes the stem and
-    layer1 of its ImageNet backbone; ``freeze_stem`` does the same (only sensible when pretrained).
+    layer1 of its ImageNet backbone; ``freeze_stem`` does the same (only sensible when pretrained;
+    for RegNetX the stem and block1, the stride-4 part).
     """
 
     def __init__(self, *, name: str, pretrained_path: str | None, norm: str, freeze_stem: bool) -> None:
@@ -53,8 +69,13 @@ class ResNetBackbone(nn.Module):
             log.info("loaded pretrained backbone from %s", path)
         else:
             log.info("training backbone from scratch (%s, no pretrained_path)", name)
-        self.stem = nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1)
-        self.layer2, self.layer3, self.layer4 = net.layer2, net.layer3, net.layer4
+        if name.startswith("regnet"):
+            trunk = net.trunk_output
+            self.stem = nn.Sequential(net.stem, trunk.block1)
+            self.layer2, self.layer3, self.layer4 = trunk.block2, trunk.block3, trunk.block4
+        else:
+            self.stem = nn.Sequential(net.conv1, net.bn1, net.relu, net.maxpool, net.layer1)
+            self.layer2, self.layer3, self.layer4 = net.layer2, net.layer3, net.layer4
         if freeze_stem:
             for p in self.stem.parameters():
                 p.requires_grad_(False)
@@ -66,7 +87,8 @@ class ResNetBackbone(nn.Module):
         The input takes the memory format of the weights: after ``backbone.to(memory_format=
         torch.channels_last)`` every convolution runs NHWC (no layout reorder per layer); the
         values are the same up to float rounding."""
-        if self.stem[0].weight.is_contiguous(memory_format=torch.channels_last) and self.stem[0].weight.shape[-1] > 1:
+        first = next(m for m in self.stem.modules() if isinstance(m, nn.Conv2d))
+        if first.weight.is_contiguous(memory_format=torch.channels_last) and first.weight.shape[-1] > 1:
             images = images.contiguous(memory_format=torch.channels_last)
         c8 = self.layer2(self.stem(images))
         c16 = self.layer3(c8)

@@ -21,13 +21,15 @@ from typing import Any
 
 @dataclass(frozen=True)
 class BackboneConfig:
-    """ResNet backbone.
+    """torchvision backbone.
 
-    ``name``: torchvision resnet18 / resnet34 / resnet50 / resnet101.
+    ``name``: resnet18 / resnet34 / resnet50 / resnet101, or regnet_x_400mf / regnet_x_800mf (the
+    CPU recipe's lighter body).
     ``pretrained_path``: a local torchvision state_dict (``.pth``) or None (train from scratch).
     ``norm``: ``frozen_bn`` (official, for pretrained weights), ``batch_norm`` or ``group_norm``
-    (32 groups; the better choice from scratch with tiny batches).
-    ``freeze_stem``: keep conv1 + layer1 fixed (official when pretrained).
+    (32 groups, fewer where the width is not a multiple of 32; the better choice from scratch with
+    tiny batches).
+    ``freeze_stem``: keep conv1 + layer1 (RegNetX: stem + block1) fixed (official when pretrained).
     """
 
     name: str = "resnet50"

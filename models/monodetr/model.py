@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from .backbone import InputProjection, ResNetBackbone
+from .backbone import Backbone, InputProjection
 from .box_coder import DepthBins, HeadingCoder
 from .config import MonoDETRConfig
 from .depth_predictor import DepthPredictor
@@ -79,8 +79,8 @@ class MonoDETR(nn.Module):
         self.depth_bins = DepthBins(num_bins=c.depth.num_bins, depth_min=c.depth.depth_min,
                                     depth_max=c.depth.depth_max)
         b = c.backbone
-        self.backbone = ResNetBackbone(name=b.name, pretrained_path=b.pretrained_path, norm=b.norm,
-                                       freeze_stem=b.freeze_stem)
+        self.backbone = Backbone(name=b.name, pretrained_path=b.pretrained_path, norm=b.norm,
+                                 freeze_stem=b.freeze_stem)
         self.input_proj = InputProjection(in_channels=self.backbone.channels, d_model=c.d_model)
         self.position = SinePositionEncoding(d_model=c.d_model)
         self.depth_predictor = DepthPredictor(d_model=c.d_model, bins=self.depth_bins, nheads=c.nheads,

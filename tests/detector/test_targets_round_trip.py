@@ -9,7 +9,7 @@ import pytest
 import torch
 import torchvision
 from monodetr import Detections, config_from_dict, decode_boxes
-from monodetr.backbone import ResNetBackbone
+from monodetr.backbone import Backbone
 
 from plot_train.train.kitti_dataset import KittiDetectionDataset
 from plot_train.train.targets import detections_to_objects, kitti_level_ok
@@ -50,13 +50,13 @@ def test_backbone_loads_a_local_checkpoint(tmp_path, caplog):
     path = tmp_path / "r18.pth"
     torch.save(ref.state_dict(), path)
     with caplog.at_level(logging.INFO, logger="monodetr.backbone"):
-        bb = ResNetBackbone(name="resnet18", pretrained_path=str(path), norm="frozen_bn", freeze_stem=True)
+        bb = Backbone(name="resnet18", pretrained_path=str(path), norm="frozen_bn", freeze_stem=True)
     assert f"loaded pretrained backbone from {path}" in caplog.text
     torch.testing.assert_close(bb.layer4[1].conv2.weight, ref.layer4[1].conv2.weight)
     assert not any(p.requires_grad for p in bb.stem.parameters())
     with caplog.at_level(logging.INFO, logger="monodetr.backbone"):
-        ResNetBackbone(name="resnet18", pretrained_path=None, norm="group_norm", freeze_stem=False)
+        Backbone(name="resnet18", pretrained_path=None, norm="group_norm", freeze_stem=False)
     assert "training backbone from scratch" in caplog.text
     with pytest.raises(FileNotFoundError, match="pretrained_path"):
         config_from_dict({})  # a valid default config...
-        ResNetBackbone(name="resnet18", pretrained_path=str(tmp_path / "none.pth"), norm="frozen_bn", freeze_stem=True)
+        Backbone(name="resnet18", pretrained_path=str(tmp_path / "none.pth"), norm="frozen_bn", freeze_stem=True)
