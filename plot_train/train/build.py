@@ -88,7 +88,16 @@ def _callbacks(cfg: TrainConfig, out_dir: Path, bar: bool) -> list:
     # best epoch, not the last one. This callback writes the latest weights at every epoch's end.
     latest = ModelCheckpoint(dirpath=ckpts, monitor=None, save_top_k=1, filename="last", every_n_epochs=1,
                              save_on_train_epoch_end=True, enable_version_counter=False)
-    return [SetEpochCallback(), KittiAPCallback(classes=cfg.data.classes, iou_thresholds=cfg.eval.iou_thresholds),
+    averaging = []
+    if cfg.optim.ema_decay is not None:
+        from lightning.pytorch.callbacks import EMAWeightAveraging
+
+        # Lightning swaps the average in for validation, writes it as the checkpoints' state_dict
+        # (the raw weights under current_model_state, for resuming) and copies it into the module
+        # when training ends.
+        averaging = [EMAWeightAveraging(decay=float(cfg.optim.ema_decay))]
+    return [SetEpochCallback(), *averaging,
+            KittiAPCallback(classes=cfg.data.classes, iou_thresholds=cfg.eval.iou_thresholds),
             best, latest, LearningRateMonitor(logging_interval="epoch"),
             EpochLine(monitor=monitor_key(cfg), every_epoch=not bar)]
 

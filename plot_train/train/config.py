@@ -79,7 +79,11 @@ class AugmentConfig:
 class OptimConfig:
     """AdamW, step decay by ``decay_rate`` at ``decay_epochs`` (MonoDETR configs/monodetr.yaml);
     no weight decay on biases (official); ``decay_norms``: weight decay on the norm layers' scales
-    too (True = official; see :func:`plot_train.train.lightning_module.parameter_groups`)."""
+    too (True = official; see :func:`plot_train.train.lightning_module.parameter_groups`).
+    ``ema_decay``: validate, checkpoint and finish with an exponential moving average of the weights
+    (Lightning's ``EMAWeightAveraging``, updated every step with this decay; None = the raw weights,
+    official). A short from-scratch run's last-epoch weights swing with the last few batches; the
+    average over the last ~1 / (1 - decay) steps does not."""
 
     lr: float = 2e-4
     weight_decay: float = 1e-4
@@ -87,9 +91,12 @@ class OptimConfig:
     decay_epochs: tuple[int, ...] = (125, 165)
     grad_clip: float | None = None
     decay_norms: bool = True
+    ema_decay: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "decay_epochs", tuple(int(v) for v in self.decay_epochs))
+        if self.ema_decay is not None and not 0.0 < float(self.ema_decay) < 1.0:
+            raise ValueError(f"optim.ema_decay must be in (0, 1) or null, got {self.ema_decay!r}")
 
 
 @dataclass(frozen=True)

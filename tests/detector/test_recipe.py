@@ -268,3 +268,67 @@ def test_demo_seed_flag_changes_the_detector_seed_only(tmp_path):
     seeded, world3 = _demo_config(argparse.Namespace(config=None, quick=False, max_epochs=None, seed=3), tmp_path)
     assert seeded.seed == 3 and base.seed == 0
     assert world3 == world and seeded.pseudo == base.pseudo  # same world, same labels
+
+
+def test_regnet_backbone_gives_the_three_levels_and_loads_a_local_checkpoint(tmp_path):
+    """RegNetX-400MF (the CPU recipe's body): stride 8 / 16 / 32 maps with the widths the input
+    projection is built for, GroupNorm groups that divide every width (400 = 16 x 25), a torchvision
+    state_dict loaded from a local file, and the stride-4 part frozen by freeze_stem."""
+    import torchvision
+    from monodetr.backbone import _CHANNELS, Backbone
+
+    torch.manual_seed(0)
+    bb = Backbone(name="regnet_x_400mf", pretrained_path=None, norm="group_norm", freeze_stem=False)
+    feats = bb(torch.randn(2, 3, 64, 128))
+    assert bb.channels == _CHANNELS["regnet_x_400mf"] == (64, 160, 400)
+    assert [tuple(f.shape) for f in feats] == [(2, 64, 8, 16), (2, 160, 4, 8), (2, 400, 2, 4)]
+    norms = [m for m in bb.modules() if isinstance(m, torch.nn.GroupNorm)]
+    assert norms and all(m.num_channels % m.num_groups == 0 for m in norms)
+    assert {m.num_groups for m in norms if m.num_channels == 400} == {16}
+
+    ref = torchvision.models.regnet_x_400mf(weights=None)
+    path = tmp_path / "regnet.pth"
+    torch.save(ref.state_dict(), path)
+    loaded = Backbone(name="regnet_x_400mf", pretrained_path=str(path), norm="frozen_bn", freeze_stem=True)
+    torch.testing.assert_close(loaded.layer4[0].proj[0].weight, ref.trunk_output.block4[0].proj[0].weight)
+    assert not any(p.requires_grad for p in loaded.stem.parameters())
+    assert all(p.requires_grad for p in loaded.layer2.parameters())
+
+
+def test_ema_weights_are_the_exponential_average_of_every_step(synthetic_kitti, tmp_path, monkeypatch):
+    """optim.ema_decay: the weights a fit ends with (and writes as last.ckpt's state_dict) are
+    e_1 = w_1, e_k = d e_(k-1) + (1 - d) w_k over the raw weights w_k after each optimizer step;
+    the raw weights stay in the checkpoint for resuming."""
+    import lightning as L
+
+    from plot_train.train import build
+    from plot_train.train.config import config_from_dict as train_config
+    from plot_train.train.runner import fit
+
+    raw_steps = []
+
+    class Record(L.Callback):
+        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+            raw_steps.append({k: v.detach().clone() for k, v in pl_module.named_parameters()})
+
+    decay = 0.8
+    cfg = train_config({"seed": 0, "model": dict(TINY_MODEL, num_classes=1),
+                        "data": {"root": str(synthetic_kitti), "train_split": "all", "val_split": "all",
+                                 "resolution": [128, 64], "classes": ["Car"], "batch_size": 2, "num_workers": 0},
+                        "optim": {"ema_decay": decay},
+                        "trainer": {"max_epochs": 2, "log_every_n_steps": 1}, "eval": {"iou_thresholds": [0.5]}})
+    original = build._callbacks
+    monkeypatch.setattr(build, "_callbacks", lambda *a, **k: [Record(), *original(*a, **k)])
+    result = fit(cfg, tmp_path / "ema", progress=False)
+    assert len(raw_steps) >= 4  # two epochs, a validation (on the average) between them
+    expected = dict(raw_steps[0])
+    for w in raw_steps[1:]:
+        expected = {k: decay * expected[k] + (1 - decay) * w[k] for k in expected}
+    final = dict(result.module.named_parameters())
+    name = "model.backbone.layer4.1.conv2.weight"
+    assert not torch.allclose(final[name], raw_steps[-1][name])  # it is not the last step's weights
+    for k in expected:
+        torch.testing.assert_close(final[k].detach(), expected[k], rtol=1e-5, atol=1e-6)
+    ckpt = torch.load(result.last_checkpoint, map_location="cpu", weights_only=False)
+    torch.testing.assert_close(ckpt["state_dict"][name], expected[name], rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(ckpt["current_model_state"][name], raw_steps[-1][name])
