@@ -27,6 +27,13 @@ workers (the old one keeps the config's ``data.num_workers``).
 
     OMP_NUM_THREADS=1 .venv/bin/python tools/bench_detector.py --ab fused_optimizer --ab-workers 1 \
         --ab-fit ../shared/data/kitti_object_tiny/training --batch 4 --iters 6 --reps 2
+
+``--ab-new-config FILE`` builds the new variant from another config (a different recipe, e.g. the
+demo's body against the old one) instead of the old one with switches; both still run interleaved
+in one process.
+
+    OMP_NUM_THREADS=2 .venv/bin/python tools/bench_detector.py --ab fused_optimizer --ab-config OLD.yaml \
+        --ab-new-config configs/demo.yaml --batch 4 --iters 8
 """
 
 from __future__ import annotations
@@ -138,14 +145,17 @@ def _ab_variant(cfg_all, speed: dict, batch: int):
     return step
 
 
-def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profile: int) -> None:
-    """Old (switches off) vs new (``switches`` on), interleaved; prints a markdown table."""
+def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profile: int,
+           new_config: str | None = None) -> None:
+    """Old (switches off) vs new (``switches`` on; built from ``new_config`` when given), interleaved;
+    prints a markdown table."""
     import torch
 
     from plot_train.train.config import load_config
 
     cfg_all = load_config(config_path)
-    variants = {"old": _ab_variant(cfg_all, {}, batch), "new": _ab_variant(cfg_all, dict.fromkeys(switches, True), batch)}
+    cfg_new = load_config(new_config) if new_config else cfg_all
+    variants = {"old": _ab_variant(cfg_all, {}, batch), "new": _ab_variant(cfg_new, dict.fromkeys(switches, True), batch)}
     load0 = os.getloadavg()[0]
     wall: dict = {k: [] for k in variants}
     cpu: dict = {k: [] for k in variants}
@@ -157,15 +167,16 @@ def run_ab(config_path: str, switches: list[str], batch: int, iters: int, profil
             if i > 0:  # the first step warms up allocators and kernels
                 wall[name].append((time.perf_counter() - t0) / batch)
                 cpu[name].append((time.process_time() - c0) / batch)
-    print("| variant | speed switches | fwd+bwd+AdamW wall s/image (median) | images/s | CPU s/image | losses |")
-    print("|---|---|---|---|---|---|")
+    print("| variant | config | speed switches | fwd+bwd+AdamW wall s/image (median) | images/s | CPU s/image | losses |")
+    print("|---|---|---|---|---|---|---|")
     for name in variants:
-        sw = ", ".join(switches) if name == "new" else "(none)"
+        sw = ", ".join(switches) if name == "new" and switches else "(none)"
         w = statistics.median(wall[name])
-        print(f"| {name} | {sw} | {w:.3f} | {1 / w:.2f} | {statistics.median(cpu[name]):.3f} | "
+        path = (new_config or config_path) if name == "new" else config_path
+        print(f"| {name} | {path} | {sw} | {w:.3f} | {1 / w:.2f} | {statistics.median(cpu[name]):.3f} | "
               f"{', '.join(f'{v:.4f}' for v in losses[name])} |")
     ratio = statistics.median(wall["old"]) / statistics.median(wall["new"])
-    print(f"\nnew / old images/s: {ratio:.2f}x; {config_path}, batch {batch}, {iters} interleaved steps each after one "
+    print(f"\nnew / old images/s: {ratio:.2f}x; batch {batch}, {iters} interleaved steps each after one "
           f"warm-up, torch threads {torch.get_num_threads()}, load average {load0:.1f} at the start, "
           f"{os.getloadavg()[0]:.1f} at the end "
           f"({os.cpu_count()} CPUs)")
@@ -207,7 +218,7 @@ def _fit_images_per_s(cfg, iters: int) -> tuple[float, float, float]:
 
 
 def run_ab_fit(config_path: str, switches: list[str], workers: int | None, data_root: str, batch: int, iters: int,
-               reps: int) -> None:
+               reps: int, new_config: str | None = None) -> None:
     """Old vs new through the real training loop (see the module docstring); prints a markdown table."""
     import dataclasses
 
@@ -220,7 +231,8 @@ def run_ab_fit(config_path: str, switches: list[str], workers: int | None, data_
     data = dataclasses.replace(base.data, root=data_root, train_split="all", val_split="all", batch_size=batch)
     old = dataclasses.replace(base, data=data, trainer=no_val, speed=SpeedConfig())
     new_data = data if workers is None else dataclasses.replace(data, num_workers=workers)
-    new = dataclasses.replace(old, data=new_data, speed=SpeedConfig(**dict.fromkeys(switches, True)))
+    new_base = dataclasses.replace(load_config(new_config), trainer=no_val) if new_config else old
+    new = dataclasses.replace(new_base, data=new_data, speed=SpeedConfig(**dict.fromkeys(switches, True)))
     _fit_images_per_s(old, 1)  # untimed: the process's first fit pays one-off set-up (imports, kernels)
     load0 = os.getloadavg()[0]
     got: dict = {"old": [], "new": []}
@@ -236,7 +248,7 @@ def run_ab_fit(config_path: str, switches: list[str], workers: int | None, data_
         print(f"| {name} | {sw} | {cfg.data.num_workers} | {rate:.2f} | "
               f"{', '.join(f'{r[1]:.1f}' for r in got[name])} | {', '.join(f'{r[2]:.4f}' for r in got[name])} |")
     ratio = statistics.median(r[0] for r in got["new"]) / statistics.median(r[0] for r in got["old"])
-    print(f"\nnew / old images/s: {ratio:.2f}x; {config_path} on {data_root}, batch {batch}, {iters} batches per "
+    print(f"\nnew / old images/s: {ratio:.2f}x; {config_path} vs {new_config or config_path} on {data_root}, batch {batch}, {iters} batches per "
           f"fit, {reps} fits each (alternated), torch threads {torch.get_num_threads()}, load average {load0:.1f} at "
           f"the start, {os.getloadavg()[0]:.1f} at the end ({os.cpu_count()} CPUs)")
 
@@ -271,6 +283,8 @@ def main() -> int:
     p.add_argument("--ab", nargs="*", default=None, metavar="SWITCH",
                    help="old vs new in one run: the speed: switches the new variant turns on")
     p.add_argument("--ab-config", default="configs/monodetr_small.yaml")
+    p.add_argument("--ab-new-config", default=None, metavar="FILE",
+                   help="with --ab: build the new variant from this config (default: --ab-config)")
     p.add_argument("--profile", type=int, default=0, help="with --ab: top-N operator table of the new variant")
     p.add_argument("--ab-fit", default=None, metavar="DIR",
                    help="with --ab: old vs new through Lightning fits on this KITTI folder (real DataLoader)")
@@ -279,10 +293,10 @@ def main() -> int:
     p.add_argument("--_child", default=None, help=argparse.SUPPRESS)
     a = p.parse_args()
     if a.ab is not None and a.ab_fit:
-        run_ab_fit(a.ab_config, a.ab, a.ab_workers, a.ab_fit, a.batch, a.iters, a.reps)
+        run_ab_fit(a.ab_config, a.ab, a.ab_workers, a.ab_fit, a.batch, a.iters, a.reps, a.ab_new_config)
         return 0
     if a.ab is not None:
-        run_ab(a.ab_config, a.ab, a.batch, a.iters, a.profile)
+        run_ab(a.ab_config, a.ab, a.batch, a.iters, a.profile, a.ab_new_config)
         return 0
     if a._child:
         print(json.dumps(measure(a._child, a.batch, a.iters, a.device)))
