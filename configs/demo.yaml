@@ -4,9 +4,11 @@
 # `world:` is read by the demo only; the rest is a training config (plot_train/train/config.py).
 # The small recipe (issue 17; docs/RESULTS.md "The demo over seeds" has what each change is for and
 # what it measured): validation on 4 whole sequences (10 x 40 frames, val_fraction 0.4: 80 val
-# keyframes, 120 train) instead of 2, so that no single car decides the AP; 30 epochs; and six
+# keyframes, 120 train) instead of 2, so that no single car decides the AP; 40 epochs; and these
 # departures from the official MonoDETR recipe, each a switch whose default is the official one
 # (configs/monodetr_kitti.yaml keeps them all):
+#   model.backbone.name regnet_x_400mf a lighter body: ~1.7x the images/s of resnet18 here, so 40
+#                                      epochs fit where 30 did (official: resnet50, pretrained)
 #   model.loss.depth_branch_weight 1   the direct and the map depth each supervised alone (official: the mean only)
 #   model.depth.sample_in_range true   the map's value at object centres over in-range bins only
 #   model.depth.align_corners false    the map read at the pixel under the centre (official: True)
@@ -14,6 +16,11 @@
 #   model.initial_box [0.09, 0.2]      the first 2D box starts at the median training car's size
 #                                      (37 x 25 px of 416 x 128), not the official 99 x 30 px
 #   optim.decay_norms false            no weight decay on norm scales (biases: none, as official)
+#   optim.ema_decay 0.995              validate and finish with the weights' moving average over
+#                                      ~200 steps (official: the raw weights), so that the last
+#                                      epoch does not swing with its last batches
+# 50 queries x 11 groups are the official values again (the previous small recipe had 20 x 3): over
+# seeds they gave the same mean AP with a far smaller spread (docs/RESULTS.md).
 world:
   full:  {sequences: 10, frames: 40, width: 624, height: 188, n_objects: 14, keyframe_stride: 2, keyframe_margin: 0, val_fraction: 0.4, seed: 2026, scene: classic}
   quick: {sequences: 2, frames: 40, width: 416, height: 128, n_objects: 10, keyframe_stride: 2, keyframe_margin: 0, seed: 2026, scene: classic}
@@ -27,9 +34,9 @@ model:
   dec_layers: 2
   dim_feedforward: 128
   dropout: 0.0
-  num_queries: 20
-  group_num: 3
-  backbone: {name: resnet18, pretrained_path: null, norm: group_norm, freeze_stem: false}
+  num_queries: 50
+  group_num: 11
+  backbone: {name: regnet_x_400mf, pretrained_path: null, norm: group_norm, freeze_stem: false}
   depth: {num_bins: 80, depth_min: 0.001, depth_max: 60.0, align_corners: false, sample_in_range: true}
   direct_depth_prior: 20.0
   initial_box: [0.09, 0.2]
@@ -44,8 +51,8 @@ data:
   batch_size: 4
   num_workers: 0
 augment: {enabled: true, photometric: true, flip_prob: 0.5, crop_prob: 0.5, scale: 0.05, shift: 0.05}
-optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [24], decay_norms: false}
-trainer: {max_epochs: 30, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 5}
+optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [32], decay_norms: false, ema_decay: 0.995}
+trainer: {max_epochs: 40, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 5}
 eval: {iou_thresholds: [0.5, 0.3]}
 pseudo:
   cache: null                             # null: WORLD/label_cache (the demo puts it in its output folder)

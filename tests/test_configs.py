@@ -70,3 +70,17 @@ def test_official_config_keeps_the_official_recipe_and_the_small_ones_depart():
         m = small.model
         assert (m.loss.depth_branch_weight, m.depth.align_corners, m.depth.sample_in_range, m.direct_depth_prior,
                 m.initial_box, small.optim.decay_norms) == (1.0, False, True, 20.0, (0.09, 0.2), False), name
+
+
+def test_demo_recipe_body_groups_and_weight_average():
+    """The demo's CPU recipe (issue 17): the lighter RegNetX body, the official 50 queries x 11
+    groups, and the moving average of the weights; the official config keeps resnet50 and the raw
+    weights (ema_decay null)."""
+    from plot_train.train.config import load_config
+
+    demo = load_config(CONFIGS / "demo.yaml")
+    assert (demo.model.backbone.name, demo.model.num_queries, demo.model.group_num, demo.optim.ema_decay) == \
+        ("regnet_x_400mf", 50, 11, 0.995)
+    official = load_config(CONFIGS / "monodetr_kitti.yaml")
+    assert (official.model.backbone.name, official.model.num_queries, official.model.group_num,
+            official.optim.ema_decay) == ("resnet50", 50, 11, None)

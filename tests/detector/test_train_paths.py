@@ -45,7 +45,7 @@ def test_sections_are_typed_and_round_trip():
     from plot_train.plot.config import PlotConfig
 
     cfg = load_config(CONFIGS / "demo.yaml")
-    assert isinstance(cfg.model, MonoDETRConfig) and cfg.model.d_model == 64 and cfg.model.backbone.name == "resnet18"
+    assert isinstance(cfg.model, MonoDETRConfig) and cfg.model.d_model == 64 and cfg.model.backbone.name == "regnet_x_400mf"
     assert isinstance(cfg.pseudo, PseudoConfig) and isinstance(cfg.pseudo.plot, PlotConfig)
     assert cfg.pseudo.window == 20 and cfg.pseudo.perception["tracker"] == "flow"
     assert isinstance(cfg.world, DemoWorlds) and isinstance(cfg.world.quick.config, WorldConfig)
