@@ -7,8 +7,10 @@
 # keyframes, 120 train) instead of 2, so that no single car decides the AP; 40 epochs; and these
 # departures from the official MonoDETR recipe, each a switch whose default is the official one
 # (configs/monodetr_kitti.yaml keeps them all):
-#   model.backbone.name regnet_x_400mf a lighter body: ~1.7x the images/s of resnet18 here, so 40
-#                                      epochs fit where 30 did (official: resnet50, pretrained)
+#   model.backbone.name regnet_x_400mf a lighter body: the step runs 1.54x (1 thread) / 1.20x (2
+#                                      threads) the images/s of the resnet18 recipe here, so 40
+#                                      epochs fit in about the time 30 took (official: resnet50,
+#                                      pretrained)
 #   model.loss.depth_branch_weight 1   the direct and the map depth each supervised alone (official: the mean only)
 #   model.depth.sample_in_range true   the map's value at object centres over in-range bins only
 #   model.depth.align_corners false    the map read at the pixel under the centre (official: True)

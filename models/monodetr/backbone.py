@@ -13,9 +13,9 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 
 log = logging.getLogger(__name__)
 
-# Channels of the stride-8 / 16 / 32 outputs. RegNetX (torchvision's ``regnet_x_*``) is the small
-# recipe's CPU option: regnet_x_400mf's body does fwd+bwd ~3x faster than resnet18's here
-# (docs/bench/detector.md, tools/bench_detector.py --configs).
+# Channels of the stride-8 / 16 / 32 outputs. RegNetX (torchvision's ``regnet_x_*``) is the demo
+# recipe's CPU body: with it the whole training step runs 1.54x (1 thread) / 1.20x (2 threads) the
+# images/s of the ResNet-18 recipe on the build machine (docs/bench/detector.md).
 _CHANNELS = {"resnet18": (128, 256, 512), "resnet34": (128, 256, 512),
              "resnet50": (512, 1024, 2048), "resnet101": (512, 1024, 2048),
              "regnet_x_400mf": (64, 160, 400), "regnet_x_800mf": (128, 288, 672)}
