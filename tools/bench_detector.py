@@ -226,13 +226,19 @@ def run_ab_fit(config_path: str, switches: list[str], workers: int | None, data_
 
     from plot_train.train.config import SpeedConfig, load_config
 
+    def variant(cfg, speed: dict, num_workers: int | None):
+        """``cfg`` as one timed epoch on ``data_root`` (no validation), its own data settings
+        (resolution, classes, augmentation) kept, with the ``speed:`` switches ``speed``."""
+        trainer = dataclasses.replace(cfg.trainer, max_epochs=1, check_val_every_n_epoch=2, accelerator="cpu",
+                                      devices="1")
+        data = dataclasses.replace(cfg.data, root=data_root, train_split="all", val_split="all", batch_size=batch)
+        if num_workers is not None:
+            data = dataclasses.replace(data, num_workers=num_workers)
+        return dataclasses.replace(cfg, data=data, trainer=trainer, speed=SpeedConfig(**speed))
+
     base = load_config(config_path)
-    no_val = dataclasses.replace(base.trainer, max_epochs=1, check_val_every_n_epoch=2, accelerator="cpu", devices="1")
-    data = dataclasses.replace(base.data, root=data_root, train_split="all", val_split="all", batch_size=batch)
-    old = dataclasses.replace(base, data=data, trainer=no_val, speed=SpeedConfig())
-    new_data = data if workers is None else dataclasses.replace(data, num_workers=workers)
-    new_base = dataclasses.replace(load_config(new_config), trainer=no_val) if new_config else old
-    new = dataclasses.replace(new_base, data=new_data, speed=SpeedConfig(**dict.fromkeys(switches, True)))
+    old = variant(base, {}, None)
+    new = variant(load_config(new_config) if new_config else base, dict.fromkeys(switches, True), workers)
     _fit_images_per_s(old, 1)  # untimed: the process's first fit pays one-off set-up (imports, kernels)
     load0 = os.getloadavg()[0]
     got: dict = {"old": [], "new": []}
