@@ -2,6 +2,7 @@
 
     plot-train evaluate --gt DIR --pred DIR [--split FILE] [--classes Car Pedestrian]
                         [--iou 0.5 0.3] [--ranges [0-30 30-50 50+]] [--json OUT]
+                        [--error-analysis [--calib DIR]]
     plot-train evaluate --labels --gt DIR --pred DIR [--bins 0-20 20-40 40+] [--gt-moving FILE]
     plot-train evaluate --labels --format tracking --gt DIR --pred DIR [--poses DIR]
     plot-train evaluate --tracking --gt DIR --pred DIR [--max-distance 2]
@@ -10,7 +11,11 @@ KITTI mode reads ``label_2`` folders, files matched by name (a missing predictio
 detections), prints the paper's table and the full one, and writes JSON
 ``{class: {"3d"|"bev"|"bbox"|"aos": {"R40"|"R11": {iou: [easy, moderate, hard]}}}}`` in percent
 with IoU keys as typed. ``--ranges`` writes the same shape per distance bin to
-``OUT`` with ``.ranges.json`` in place of ``.json``: ``{bin: {class: ...}}``.
+``OUT`` with ``.ranges.json`` in place of ``.json``: ``{bin: {class: ...}}``. ``--error-analysis``
+scores the predictions again with one attribute of each box matched at 2D IoU >= 0.5 taken from
+the ground truth (:mod:`plot_train.eval.error_analysis`) and writes ``{substitution: {class: ...}}``
+to ``OUT`` with ``.error_analysis.json``; the rays start at camera 2's centre from ``--calib``
+(default: the ``calib`` folder beside ``--gt``).
 """
 
 from __future__ import annotations
@@ -36,6 +41,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="range breakdown by GT / detection BEV distance; bins like 0-30 30-50 50+ "
                              "(no value: those three)")
     parser.add_argument("--json", default=None, metavar="OUT", help="write the results as JSON here")
+    parser.add_argument("--error-analysis", action="store_true",
+                        help="AP again with each matched box's depth / location / size / heading from the ground "
+                             "truth (MonoDLE-style oracle): which attribute limits AP")
+    parser.add_argument("--calib", default=None,
+                        help="--error-analysis: KITTI calib folder (default: GT/../calib; without one the rays "
+                             "start at the rectified origin)")
     parser.add_argument("--default-score", type=float, default=None,
                         help="score for prediction lines without a 16th column (else an error)")
     mode = parser.add_mutually_exclusive_group()
@@ -76,9 +87,51 @@ def run(args: argparse.Namespace) -> int:
     return _run_kitti(args)
 
 
-def _ranges_path(out: str) -> Path:
+def _ranges_path(out: str, suffix: str = ".ranges.json") -> Path:
     p = Path(out)
-    return p.with_name(p.name[:-5] + ".ranges.json") if p.name.endswith(".json") else p.with_name(p.name + ".ranges.json")
+    return p.with_name(p.name[:-5] + suffix) if p.name.endswith(".json") else p.with_name(p.name + suffix)
+
+
+def _error_analysis(args, names: list[str], thresholds: tuple[float, ...]) -> int:
+    """``--error-analysis``: the oracle tables, one per class, and their JSON."""
+    from plot_train.data.atomic import atomic_write_json
+    from plot_train.data.kitti.calib import read_calib_file
+    from plot_train.data.kitti.labels import read_label_file
+    from plot_train.eval.error_analysis import oracle_ap, oracle_table
+
+    gt = {n: read_label_file(Path(args.gt) / f"{n}.txt") for n in names}
+    pred = {n: read_label_file(Path(args.pred) / f"{n}.txt") if (Path(args.pred) / f"{n}.txt").is_file() else []
+            for n in names}
+    for n, objs in pred.items():
+        for o in objs:
+            if o.score is None:
+                if args.default_score is None:
+                    print(f"error: {Path(args.pred) / (n + '.txt')}: a detection line without its 16th column "
+                          "(score); give --default-score", file=sys.stderr)
+                    return 2
+                o.score = float(args.default_score)
+    calib_dir = Path(args.calib) if args.calib else Path(args.gt).resolve().parent / "calib"
+    cams = None
+    if calib_dir.is_dir():
+        missing = [n for n in names if not (calib_dir / f"{n}.txt").is_file()]
+        if missing:
+            print(f"error: --error-analysis: no calib file {calib_dir / (missing[0] + '.txt')} "
+                  f"({len(missing)} of {len(names)} frames lack one)", file=sys.stderr)
+            return 2
+        cams = {n: -read_calib_file(calib_dir / f"{n}.txt").p2_offset for n in names}
+    elif args.calib:
+        print(f"error: --calib folder not found: {args.calib}", file=sys.stderr)
+        return 2
+    else:
+        print(f"note: no calib folder at {calib_dir}: the error analysis's rays start at the rectified origin",
+              file=sys.stderr)
+    res = oracle_ap(gt, pred, cams, classes=tuple(args.classes), iou_thresholds=thresholds)
+    for cls in args.classes:
+        print()
+        print(oracle_table({"predictions": res}, cls=cls, ious=tuple(str(t) for t in thresholds)))
+    if args.json:
+        atomic_write_json(_ranges_path(args.json, ".error_analysis.json"), res)
+    return 0
 
 
 def _run_kitti(args) -> int:
@@ -144,6 +197,8 @@ def _run_kitti(args) -> int:
         atomic_write_json(args.json, res.to_json())
         if ranges:
             atomic_write_json(_ranges_path(args.json), by_range)
+    if args.error_analysis:
+        return _error_analysis(args, names, thresholds)
     return 0
 
 

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from plot_train.data.atomic import atomic_write_json, atomic_write_text
+from plot_train.eval.error_analysis import oracle_table
 from plot_train.eval.kitti_ap import evaluate_frames
 from plot_train.pseudo.source import build_label_source
 from plot_train.report import Report
@@ -52,6 +53,8 @@ JSON_NOTES = {
     "trained": "the detector of the last round, on the same validation frames (last epoch's weights)",
     "rounds.labels": "the labels that round trained on, scored against the ground truth of the training keyframes",
     "seeds": "seed i seeds the detector's initialisation, data order and augmentation; the labels are made once",
+    "error_analysis_car": "Car AP of the raw labels and the first seed's detector with one attribute of every box "
+                          "matched at 2D IoU >= 0.5 taken from the ground truth (plot_train/eval/error_analysis.py)",
 }
 
 
@@ -100,6 +103,11 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
              "detector trained on PLOT (first seed)": depth_errors(gt, predictions_of(runs[0]))}
     table += "\n\n" + depth_table(depth)
     numbers["depth_car"] = {"raw": depth["raw PLOT labels"], "trained": depth["detector trained on PLOT (first seed)"]}
+    if "Car" in classes:  # where the Car boxes lose AP (the verdict's class)
+        oracle = _error_analysis(cfg.data.root, gt, raw, predictions_of(runs[0]), val.ious)
+        table += "\n\n" + oracle_table({"raw PLOT labels": oracle["raw"], "detector (first seed)": oracle["trained"]},
+                                       ious=tuple(str(i) for i in val.ious))
+        numbers["error_analysis_car"] = oracle
     if json_path is not None:
         atomic_write_json(json_path, numbers)
     atomic_write_json(out / "standalone.json", numbers)
@@ -113,6 +121,17 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
     # raw_full / trained_full: the first seed's AP JSON, as before seeds (the ablation tables read them)
     compat = {"raw_full": raw_js, "trained_full": runs[0]["val"], "checkpoint": runs[0]["checkpoint"]}
     return {"table": table, "numbers": {**numbers, **compat}, "figure": fig, "checkpoint": runs[0]["checkpoint"]}
+
+
+def _error_analysis(root, gt: dict, raw: dict, predicted: dict, ious) -> dict:
+    """Car AP JSON of the raw labels and the predictions with one attribute of each matched box
+    from the ground truth (:mod:`plot_train.eval.error_analysis`), rays from each frame's camera 2."""
+    from plot_train.data.kitti.calib import read_calib_file
+    from plot_train.eval.error_analysis import oracle_ap
+
+    cams = {fid: -read_calib_file(Path(root) / "calib" / f"{fid}.txt").p2_offset for fid in gt}
+    return {name: oracle_ap(gt, boxes, cams, classes=("Car",), iou_thresholds=tuple(ious))
+            for name, boxes in (("raw", raw), ("trained", predicted))}
 
 
 def _label_both(cfg: TrainConfig, report: Report):

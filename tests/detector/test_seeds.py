@@ -145,7 +145,24 @@ def test_more_seeds_resume_and_standalone_is_round_0(tiny_run, monkeypatch, caps
     st = json.loads((tmp / "standalone.json").read_text())
     assert st["raw"] == js["raw"] and st["trained"] == js["trained"] and st["seeds"] == [0, 1]
     assert st["rounds"][0]["labels"] == js["rounds"][0]["labels"]["per_seed"][0]
+    # the error analysis: its "none" row is the ordinary AP of the same boxes (raw labels; seed 0's detector)
+    oracle = st["error_analysis_car"]
+    assert set(oracle) == {"raw", "trained"} and set(oracle["raw"]) == {"none", "depth", "location", "dims", "heading",
+                                                                         "all_but_depth"}
+    assert oracle["raw"]["none"]["Car"] == st["raw"]["Car"]
+    # the detector's row: seed 0's stored predictions (label-file precision, so not always its
+    # unrounded val AP to the last digit), scored as they are
+    from plot_train.eval.kitti_ap import evaluate_frames
+    from plot_train.train.seeds import predictions_of
+    from plot_train.train.standalone import read_ground_truth
+
+    seed0 = json.loads((tmp / "run" / "seed_0" / "round_0" / "result.json").read_text())
+    root = tmp / "world" / "object" / "training"
+    gt = read_ground_truth(root, sorted(seed0["predictions"]))
+    want = evaluate_frames(gt, predictions_of(seed0), ("Car",), (0.1,)).to_json()
+    assert oracle["trained"]["none"] == want
     printed = capsys.readouterr().out
+    assert "all_but_depth" in printed
     m = st["trained"]["mean"]["Car"]["3d"]["R40"]["0.1"][1]
     s = st["trained"]["std"]["Car"]["3d"]["R40"]["0.1"][1]
     assert f"{m:.2f} ± {s:.2f}" in printed and math.isfinite(s)
