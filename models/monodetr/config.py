@@ -38,6 +38,9 @@ class BackboneConfig:
     freeze_stem: bool = True
 
 
+DEPTH_FUSIONS = ("direct_geo_map", "direct_map")
+
+
 @dataclass(frozen=True)
 class DepthConfig:
     """Depth bins: linear-increasing discretisation (LID), ``num_bins`` + 1 out-of-range bin, and how
@@ -52,6 +55,11 @@ class DepthConfig:
     in-range bins only (renormalised), not over all bins with the out-of-range bin counted at
     ``depth_max`` (official: all bins). An object centre is never out of range, and a map that still
     puts mass on the background bin there otherwise reads up to 60 m.
+    ``fusion``: which estimates the final depth averages. ``"direct_geo_map"`` (official,
+    ``monodetr.py`` ``depth_ave``): the direct regression, the geometric h * f / (2D box height) and
+    the map read at the centre. ``"direct_map"``: the first and the last only, for a detector whose
+    2D box heights are too imprecise for the geometric estimate (a 1 px error on a 10 px tall car is
+    10 % of its depth); the geometric estimate is still computed and logged.
     """
 
     num_bins: int = 80
@@ -59,6 +67,11 @@ class DepthConfig:
     depth_max: float = 60.0
     align_corners: bool = True
     sample_in_range: bool = False
+    fusion: str = "direct_geo_map"
+
+    def __post_init__(self) -> None:
+        if self.fusion not in DEPTH_FUSIONS:
+            raise ValueError(f"model.depth.fusion: expected one of {DEPTH_FUSIONS}, got {self.fusion!r}")
 
 
 @dataclass(frozen=True)

@@ -57,6 +57,15 @@ class MonoDETROutput:
     groups: int
 
 
+def fuse_depth(direct: Tensor, geo: Tensor, depth_map: Tensor, fusion: str) -> Tensor:
+    """The final depth (metres) from the three estimates (:class:`DepthConfig` ``fusion``)."""
+    if fusion == "direct_geo_map":
+        return (direct + geo + depth_map) / 3
+    if fusion == "direct_map":
+        return (direct + depth_map) / 2
+    raise ValueError(f"unknown depth fusion {fusion!r}")
+
+
 def sample_at_centres(depth_map: Tensor, centres: Tensor, *, align_corners: bool) -> Tensor:
     """Bilinear read of a (B, H, W) map (metres) at (B, Q, 2) centres given as (u, v) fractions of
     the image (BoxEncoding.CENTER3D_LRTB's cx, cy) -> (B, Q). ``align_corners``: see
@@ -134,7 +143,7 @@ class MonoDETR(nn.Module):
             depth_map = sample_at_centres(sampled, boxes[..., :2].detach(), align_corners=c.depth.align_corners)
             layers.append(LayerPrediction(
                 logits=heads.cls(hs), boxes=boxes, dims=dims, heading=heads.heading(hs),
-                depth=(depth_direct + depth_geo + depth_map) / 3, depth_log_std=raw[..., 1],
+                depth=fuse_depth(depth_direct, depth_geo, depth_map, c.depth.fusion), depth_log_std=raw[..., 1],
                 depth_direct=depth_direct, depth_geo=depth_geo, depth_map=depth_map))
         return MonoDETROutput(final=layers[-1], aux=layers[:-1], depth_logits=depth.logits,
                               weighted_depth=depth.weighted_depth, groups=groups)

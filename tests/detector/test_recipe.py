@@ -125,6 +125,26 @@ def test_model_samples_the_in_range_map_when_asked():
     assert (out.final.depth_map < cfg.depth.depth_max).all()
 
 
+@pytest.mark.parametrize("fusion", ["direct_geo_map", "direct_map"])
+def test_final_depth_averages_the_estimates_the_config_names(fusion):
+    """Official: the mean of direct, geometric and map (``depth_ave``); ``direct_map``: the mean of
+    the direct and map estimates, the geometric one still reported. Every layer, exactly."""
+    torch.manual_seed(0)
+    m = build_model(config_from_dict({**TINY_MODEL, "depth": {"fusion": fusion}})).eval()
+    P2 = torch.tensor([[[100.0, 0, 64, 0], [0, 100.0, 32, 0], [0, 0, 1, 0]]])
+    with torch.no_grad():
+        out = m(torch.rand(1, 3, 64, 128), P2)
+    for layer in [*out.aux, out.final]:
+        parts = [layer.depth_direct, layer.depth_map] + ([layer.depth_geo] if fusion == "direct_geo_map" else [])
+        assert torch.allclose(layer.depth, sum(parts) / len(parts), rtol=1e-6)
+        assert not torch.allclose(layer.depth_geo, layer.depth_direct)  # the estimates differ, so the test can fail
+
+
+def test_unknown_depth_fusion_is_refused_with_the_field_named():
+    with pytest.raises(ValueError, match="model.depth.fusion"):
+        config_from_dict({**TINY_MODEL, "depth": {"fusion": "median"}})
+
+
 def _output(class_logit: list[float], log_std: list[float]) -> MonoDETROutput:
     Q = len(class_logit)
     logits = torch.full((1, Q, 3), -20.0)
