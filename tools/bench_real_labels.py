@@ -59,6 +59,8 @@ DATE = "2011_09_26"
 DRIVE = "2011_09_26_drive_0052_sync"
 VEHICLES = ("Car", "Van", "Truck")
 RECALL_IOUS = (0.5, 0.3)
+# plot_train.eval.error_analysis.SUBSTITUTIONS, spelled here so that importing the tool stays light
+SUBSTITUTION_NAMES = ("none", "depth", "location", "dims", "heading", "all_but_depth")
 SOURCES = ("lidar", "gt")
 
 
@@ -335,6 +337,7 @@ class ObjectScore:
     size_error: float = float("nan")
     motion: str = ""
     flags: tuple = ()
+    oracle_iou_3d: dict = field(default_factory=dict)
 
 
 def heading_error_deg(ry_label: float, ry_gt: float) -> tuple[float, bool]:
@@ -384,13 +387,28 @@ def match_boxes(gt7: np.ndarray, label7: np.ndarray, gate_m: float = 2.0) -> lis
     return sorted((int(i), int(j)) for i, j in zip(rows, cols) if allowed[i, j])
 
 
+def oracle_ious(label7: np.ndarray, gt7: np.ndarray, camera_centre: np.ndarray) -> dict:
+    """3D IoU of a matched label with its ground truth after each substitution of
+    :mod:`plot_train.eval.error_analysis` (one attribute from the ground truth; rays from
+    ``camera_centre``, camera 2's centre in the rectified frame, metres)."""
+    from plot_train.data.kitti.labels import box7_to_objects, objects_to_box7
+    from plot_train.eval.error_analysis import SUBSTITUTIONS, substitute
+    from plot_train.geometry.iou import iou_3d as iou3d_fn
+
+    lab, g = box7_to_objects(np.stack([label7, gt7]), ["Car", "Car"])
+    return {sub: float(iou3d_fn(gt7[None], objects_to_box7([substitute(lab, g, sub, camera_centre)]))[0, 0])
+            for sub in SUBSTITUTIONS}
+
+
 def score_frame(gt: GroundTruthFrame, labels: list, sidecar: dict | None = None,
                 shift: np.ndarray | None = None, rule: ModerateRule = ModerateRule(),
-                gate_m: float = 2.0) -> list[ObjectScore]:
+                gate_m: float = 2.0, camera_centre: np.ndarray | None = None) -> list[ObjectScore]:
     """Scores of every ground-truth vehicle of one frame against the frame's vehicle labels.
 
     ``shift`` (3,) metres is subtracted from the label locations first (minus the P2 offset: rectified
-    camera 0 -> camera 2's own frame); ``sidecar`` (of the label file) gives motion and flags."""
+    camera 0 -> camera 2's own frame); ``sidecar`` (of the label file) gives motion and flags;
+    ``camera_centre`` (rectified frame, metres; default the origin) starts the rays of the
+    oracle IoUs (:func:`oracle_ious`)."""
     from plot_train.data.kitti.labels import objects_to_box7
     from plot_train.geometry.iou import iou_3d as iou3d_fn
     from plot_train.geometry.iou import iou_bev
@@ -418,7 +436,8 @@ def score_frame(gt: GroundTruthFrame, labels: list, sidecar: dict | None = None,
             iou_3d=float(iou3d_fn(g7[i:i + 1], l7[j:j + 1])[0, 0]), centre_error_m=centre_error_m(l7[j], g7[i]),
             heading_error_deg=head, flipped=flip, size_error=relative_size_error(l7[j, 3:6], g7[i, 3:6]),
             motion=str((sidecar.get("motion") or [""] * (k + 1))[k]),
-            flags=tuple((sidecar.get("flags") or [[]] * (k + 1))[k])))
+            flags=tuple((sidecar.get("flags") or [[]] * (k + 1))[k]),
+            oracle_iou_3d=oracle_ious(l7[j], g7[i], np.zeros(3) if camera_centre is None else camera_centre)))
     return out
 
 
@@ -436,6 +455,7 @@ class Summary:
     flipped: int
     median_size_error: float
     size_prior_boxes: int
+    oracle_recall: dict = field(default_factory=dict)
 
 
 def summarise(scores: list[ObjectScore], ious=RECALL_IOUS) -> Summary:
@@ -453,7 +473,9 @@ def summarise(scores: list[ObjectScore], ious=RECALL_IOUS) -> Summary:
         median_centre_error_m=med([s.centre_error_m for s in m]),
         median_heading_error_deg=med([s.heading_error_deg for s in m]), flipped=sum(s.flipped for s in m),
         median_size_error=med([s.size_error for s in m]),
-        size_prior_boxes=sum(any(f.startswith("size_prior") for f in s.flags) for s in m))
+        size_prior_boxes=sum(any(f.startswith("size_prior") for f in s.flags) for s in m),
+        oracle_recall={sub: {f"{t:g}": sum(s.oracle_iou_3d.get(sub, 0.0) >= t for s in scores) / len(scores)
+                             for t in ious} for sub in SUBSTITUTION_NAMES} if scores else {})
 
 
 # ---------------------------------------------------------------------------------- LiDAR reference
@@ -797,8 +819,9 @@ def run_source(name: str, seq, data: Path, gt_frames: list[GroundTruthFrame], wo
     for g in gt_frames:
         objs, side = read_run_labels(out, seq.name, g.raw_index)
         labels[g.raw_index] = objs
-        scores += score_frame(g, objs, side, gate_m=gate_m)
-        scores0 += score_frame(g, objs, side, shift=-offset, gate_m=gate_m)
+        # camera 2's centre in the rectified frame is -t_2 whichever frame the labels are read in
+        scores += score_frame(g, objs, side, gate_m=gate_m, camera_centre=-offset)
+        scores0 += score_frame(g, objs, side, shift=-offset, gate_m=gate_m, camera_centre=-offset)
         box_iou += source_box_iou(g, boxes / seq.name / f"{g.raw_index:010d}.txt")
     ev = run_evaluate(gt_frames, out / seq.name / "label_2", work / f"evaluate_{name}")
     poses = read_poses(out / "poses" / f"{seq.name}.txt")
@@ -925,6 +948,21 @@ def summary_table(runs: list[SourceRun]) -> str:
                             f"{_f(m.median_bev_iou)} | {_f(m.median_iou_3d)} | {_f(m.median_centre_error_m)} | "
                             f"{_f(m.median_heading_error_deg, '.1f')} | {m.flipped} | "
                             f"{_f(100 * m.median_size_error, '.0f')} % | {m.size_prior_boxes} |")
+    return head + "\n" + "\n".join(rows)
+
+
+def oracle_recall_table(runs: list[SourceRun]) -> str:
+    """Per source, moderate ground truth, labels as written: recall at each 3D IoU with one attribute
+    of every matched label taken from the ground truth (``none``: as written)."""
+    head = ("| boxes | 3D IoU | " + " | ".join(SUBSTITUTION_NAMES) + " |\n|---|---|"
+            + "---|" * len(SUBSTITUTION_NAMES))
+    rows = []
+    for run in runs:
+        m = summarise([s for s in run.scores if s.moderate])
+        for t in RECALL_IOUS:
+            cells = [_f(100 * m.oracle_recall[sub][f"{t:g}"], ".0f") + " %" if m.oracle_recall else "-"
+                     for sub in SUBSTITUTION_NAMES]
+            rows.append(f"| `{run.name}` | {t:g} | " + " | ".join(cells) + " |")
     return head + "\n" + "\n".join(rows)
 
 
@@ -1060,6 +1098,9 @@ def main(argv=None) -> int:
         print(objects_table(run) + "\n")
     print("### Summary (recall: share of ground truth reaching the 3D IoU; medians over matched)\n")
     print(summary_table(runs) + "\n")
+    print("### What limits the labels: moderate recall with one attribute of each matched label from the ground "
+          "truth (labels as written; plot_train/eval/error_analysis.py)\n")
+    print(oracle_recall_table(runs) + "\n")
     print("### `plot-train evaluate --classes Car` (R40, %, Easy / Moderate / Hard; Van ignored, Truck not Car)\n")
     print(evaluate_table(runs) + "\n")
     print(f"### Camera motion vs LiDAR ICP (keyframes every {motion['keyframe_every']}, vehicles removed; "

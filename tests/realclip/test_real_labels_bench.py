@@ -86,6 +86,19 @@ def test_score_frame_known_errors_and_camera0_shift():
     assert car.motion == "static" and car.flags == ("mask:depth_mode", "size_prior_axis")
     moved, _ = brl.score_frame(gt, [label], side, shift=np.array([1.0, 0.0, 0.0]))
     assert moved.bev_iou == pytest.approx(0.8) and moved.centre_error_m == pytest.approx(0.0, abs=1e-12)
+    # one attribute from the ground truth: its location (l 5 about x 0: 8 / 10), its size (l 4 about
+    # x 1: [-1, 3] vs [-2, 2], 3 / 5), its heading (the same rectangle: 7 / 11); the whole ground
+    # truth at the label's depth (the same z): 1
+    assert car.oracle_iou_3d == pytest.approx({"none": 7 / 11, "depth": 7 / 11, "location": 0.8, "dims": 0.6,
+                                               "heading": 7 / 11, "all_but_depth": 1.0})
+    assert van.oracle_iou_3d == {}
+    # a label only too far along its ray (from camera 2 at -t_2): the ground truth's depth repairs it alone
+    cam = np.array([-0.06, 0.0, 0.0])
+    far = _obj("Car", loc=tuple(cam + (np.array([0.0, 0.75, 10.0]) - cam) * 1.2 + np.array([0.0, 0.75, 0.0])))
+    (far_car, _) = brl.score_frame(gt, [far], side, camera_centre=cam, gate_m=3.0)
+    assert far_car.iou_3d < 0.5
+    assert far_car.oracle_iou_3d["depth"] == pytest.approx(1.0) and far_car.oracle_iou_3d["location"] == pytest.approx(1.0)
+    assert far_car.oracle_iou_3d["all_but_depth"] == pytest.approx(far_car.iou_3d, abs=0.05)
     # a Pedestrian label is not a vehicle: nothing to match
     ped = _obj("Pedestrian", loc=(0.0, 1.5, 10.0))
     assert brl.score_frame(gt, [ped])[0].label_index is None
@@ -113,6 +126,9 @@ def test_summarise_recall_and_medians():
     assert m.median_centre_error_m == pytest.approx(0.5) and m.median_iou_3d == pytest.approx(0.3)
     assert m.median_heading_error_deg == pytest.approx(10.0) and m.flipped == 1
     assert m.size_prior_boxes == 1
+    # oracle recall: over all four, the missed one counting 0
+    scores[2] = S(7, 2, "Car", True, 30.0, 2, 0.3, 0.2, 2.0, 10.0, False, 0.3, oracle_iou_3d={"depth": 0.55})
+    assert brl.summarise(scores).oracle_recall["depth"] == {"0.5": 0.25, "0.3": 0.25}
 
 
 def test_trajectory_scores_shift_and_path_share():
