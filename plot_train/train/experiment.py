@@ -161,10 +161,9 @@ def _seed_run(cfg: TrainConfig, seed: int, out: Path, labels, val) -> dict:
 
 def _checkpoint_run(ckpt: str | Path, cfg: TrainConfig, val) -> dict:
     """The standalone comparison's detector given as a checkpoint (``--ckpt``): scored, not trained."""
-    from plot_train.data.kitti.labels import format_label_line
     from plot_train.train import runner
+    from plot_train.train.seeds import scored_as_written
 
-    pred = runner.predict(runner.load_module(ckpt), cfg, val.ids)
+    lines, pred = scored_as_written(runner.predict(runner.load_module(ckpt), cfg, val.ids))
     return {"seed": None, "checkpoint": str(ckpt),
-            "val": evaluate_frames(val.ground_truth, pred, val.classes, val.ious).to_json(),
-            "predictions": {fid: [format_label_line(o) for o in objs] for fid, objs in pred.items()}}
+            "val": evaluate_frames(val.ground_truth, pred, val.classes, val.ious).to_json(), "predictions": lines}

@@ -93,10 +93,10 @@ def train_scored(cfg, run_dir: Path, key: str, *, labels, val: ValFrames, init_f
                  progress: bool | None = None, need_checkpoint: bool = False) -> dict:
     """One run, or its result from disk: train on ``labels`` (frame id -> objects) from ``init_from``
     (None: the config's initialisation), predict the validation frames with the last epoch's
-    weights, score them. Returns ``{"key", "seed", "val": AP JSON, "checkpoint", "seconds",
-    "predictions": {frame id: [KITTI label line, ...]}, "resumed": bool}``. ``need_checkpoint``: a
-    result from disk whose checkpoint is gone is trained again (a next round starts from it)."""
-    from plot_train.data.kitti.labels import format_label_line
+    weights, score them as written (:func:`scored_as_written`). Returns ``{"key", "seed", "val": AP
+    JSON, "checkpoint", "seconds", "predictions": {frame id: [KITTI label line, ...]}, "resumed":
+    bool}``. ``need_checkpoint``: a result from disk whose checkpoint is gone is trained again (a
+    next round starts from it)."""
     from plot_train.eval.kitti_ap import evaluate_frames
     from plot_train.train import runner
 
@@ -110,12 +110,25 @@ def train_scored(cfg, run_dir: Path, key: str, *, labels, val: ValFrames, init_f
     trained = runner.fit(cfg, run_dir, train_label_source=labels, init_from=init_from, progress=progress)
     ckpt = trained.last_checkpoint
     module = runner.load_module(ckpt) if ckpt is not None else trained.module
-    pred = runner.predict(module, cfg, val.ids)
+    lines, pred = scored_as_written(runner.predict(module, cfg, val.ids))
     res = evaluate_frames(val.ground_truth, pred, val.classes, val.ious)
     result = {"seed": cfg.seed, "val": res.to_json(), "checkpoint": str(ckpt) if ckpt else None,
-              "seconds": round(trained.seconds, 1),
-              "predictions": {fid: [format_label_line(o) for o in objs] for fid, objs in pred.items()}}
+              "seconds": round(trained.seconds, 1), "predictions": lines}
     return {**save_result(run_dir, key, result), "resumed": False}
+
+
+def scored_as_written(pred: dict) -> tuple[dict, dict]:
+    """({frame id: [KITTI label line]}, {frame id: objects read back from those lines}) of
+    predictions: what ``plot-train predict`` writes and what the official protocol scores. Every
+    figure of a run (AP, depth errors, the error analysis, a resumed run's numbers) comes from the
+    read-back objects, so they agree with ``plot-train evaluate`` on the written files; a box at
+    the IoU threshold can move AP_3D by a point or two between 1 cm and full precision
+    (docs/RESULTS.md, round 3)."""
+    from plot_train.data.kitti.labels import format_label_line, parse_label_line
+
+    lines = {fid: [format_label_line(o) for o in objs] for fid, objs in pred.items()}
+    return lines, {fid: [parse_label_line(ln, f"predictions[{fid}]", i + 1) for i, ln in enumerate(ls)]
+                   for fid, ls in lines.items()}
 
 
 def predictions_of(result: dict) -> dict:

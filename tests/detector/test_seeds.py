@@ -150,19 +150,26 @@ def test_more_seeds_resume_and_standalone_is_round_0(tiny_run, monkeypatch, caps
     assert set(oracle) == {"raw", "trained"} and set(oracle["raw"]) == {"none", "depth", "location", "dims", "heading",
                                                                          "all_but_depth"}
     assert oracle["raw"]["none"]["Car"] == st["raw"]["Car"]
-    # the detector's row: seed 0's stored predictions (label-file precision, so not always its
-    # unrounded val AP to the last digit), scored as they are
-    from plot_train.eval.kitti_ap import evaluate_frames
-    from plot_train.train.seeds import predictions_of
-    from plot_train.train.standalone import read_ground_truth
-
-    seed0 = json.loads((tmp / "run" / "seed_0" / "round_0" / "result.json").read_text())
-    root = tmp / "world" / "object" / "training"
-    gt = read_ground_truth(root, sorted(seed0["predictions"]))
-    want = evaluate_frames(gt, predictions_of(seed0), ("Car",), (0.1,)).to_json()
-    assert oracle["trained"]["none"] == want
+    # the detector is scored as its written predictions read back, everywhere: the same AP
+    assert oracle["trained"]["none"]["Car"] == st["trained"]["per_seed"][0]["Car"]
     printed = capsys.readouterr().out
     assert "all_but_depth" in printed
     m = st["trained"]["mean"]["Car"]["3d"]["R40"]["0.1"][1]
     s = st["trained"]["std"]["Car"]["3d"]["R40"]["0.1"][1]
     assert f"{m:.2f} ± {s:.2f}" in printed and math.isfinite(s)
+
+
+def test_runs_are_scored_as_their_written_predictions():
+    """A box 4 mm off the 1 cm grid is scored where the label file puts it: its line and the
+    object read back agree, to the file's precision."""
+    from plot_train.data.kitti.objects import KittiObject
+    from plot_train.train.seeds import scored_as_written
+
+    box = KittiObject(type="Car", bbox=np.array([10.0, 20.0, 50.0, 40.0]), dims=np.array([1.5, 1.6, 3.9]),
+                      location=np.array([1.004, 1.6, 20.004]), ry=0.123456, alpha=0.1, score=0.333333)
+    lines, objs = scored_as_written({"000001": [box]})
+    (line,) = lines["000001"]
+    (back,) = objs["000001"]
+    assert line.split()[11:14] == ["1.00", "1.60", "20.00"]
+    np.testing.assert_allclose(back.location, [1.0, 1.6, 20.0])
+    assert back.score == pytest.approx(0.3333) and back.ry == pytest.approx(0.1235)
