@@ -41,7 +41,9 @@ def kitti_ap(gt: dict[str, list[KittiObject]], dt: dict[str, list[KittiObject]],
 
 class KittiAPCallback(L.Callback):
     """After each validation epoch: gather the module's ``predictions`` (all DDP ranks), evaluate
-    against the validation data set's labels, log ``val/AP3d_R40/<cls>/<iou>/moderate`` etc."""
+    them as written to label files (:func:`plot_train.train.seeds.scored_as_written`, as the final
+    comparison scores them) against the validation data set's labels, log
+    ``val/AP3d_R40/<cls>/<iou>/moderate`` etc."""
 
     def __init__(self, *, classes: tuple[str, ...], iou_thresholds: tuple[float, ...]) -> None:
         self.classes = tuple(classes)
@@ -56,6 +58,9 @@ class KittiAPCallback(L.Callback):
             parts = [None] * torch.distributed.get_world_size()
             torch.distributed.all_gather_object(parts, preds)
             preds = {k: v for p in parts for k, v in p.items()}
+        from plot_train.train.seeds import scored_as_written
+
+        _, preds = scored_as_written(preds)
         ds = trainer.datamodule.val_dataset
         gt = {fid: ds.objects(fid) for fid in preds}
         if not gt:

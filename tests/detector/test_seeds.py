@@ -173,3 +173,16 @@ def test_runs_are_scored_as_their_written_predictions():
     assert line.split()[11:14] == ["1.00", "1.60", "20.00"]
     np.testing.assert_allclose(back.location, [1.0, 1.6, 20.0])
     assert back.score == pytest.approx(0.3333) and back.ry == pytest.approx(0.1235)
+
+
+def test_last_validation_logs_the_figure_the_comparison_reports(tiny_run):
+    """The training log's last validation AP and the run's scored result are the same number:
+    both score the final weights' boxes as written."""
+    import csv
+
+    tmp, _, js = tiny_run
+    rows = list(csv.DictReader((tmp / "run" / "seed_0" / "round_0" / "logs" / "version_0" / "metrics.csv").open()))
+    logged = [float(r["val/AP3d_R40/Car/0.1/moderate"]) for r in rows if r.get("val/AP3d_R40/Car/0.1/moderate")]
+    assert logged, "no validation AP in the log"
+    reported = js["rounds"][0]["trained"]["per_seed"][0]["Car"]["3d"]["R40"]["0.1"][1]
+    assert logged[-1] == pytest.approx(reported, abs=5e-4)  # the JSON keeps 4 decimals
