@@ -59,8 +59,6 @@ DATE = "2011_09_26"
 DRIVE = "2011_09_26_drive_0052_sync"
 VEHICLES = ("Car", "Van", "Truck")
 RECALL_IOUS = (0.5, 0.3)
-# plot_train.eval.error_analysis.SUBSTITUTIONS, spelled here so that importing the tool stays light
-SUBSTITUTION_NAMES = ("none", "depth", "location", "dims", "heading", "all_but_depth")
 SOURCES = ("lidar", "gt")
 
 
@@ -461,6 +459,8 @@ class Summary:
 def summarise(scores: list[ObjectScore], ious=RECALL_IOUS) -> Summary:
     """Recall = share of the ground truth whose matched label reaches 3D IoU >= t; medians over matched
     objects (IoU medians over all, missed = 0)."""
+    from plot_train.eval.error_analysis import SUBSTITUTIONS
+
     m = [s for s in scores if s.label_index is not None]
 
     def med(vals):
@@ -475,7 +475,7 @@ def summarise(scores: list[ObjectScore], ious=RECALL_IOUS) -> Summary:
         median_size_error=med([s.size_error for s in m]),
         size_prior_boxes=sum(any(f.startswith("size_prior") for f in s.flags) for s in m),
         oracle_recall={sub: {f"{t:g}": sum(s.oracle_iou_3d.get(sub, 0.0) >= t for s in scores) / len(scores)
-                             for t in ious} for sub in SUBSTITUTION_NAMES} if scores else {})
+                             for t in ious} for sub in SUBSTITUTIONS} if scores else {})
 
 
 # ---------------------------------------------------------------------------------- LiDAR reference
@@ -954,14 +954,15 @@ def summary_table(runs: list[SourceRun]) -> str:
 def oracle_recall_table(runs: list[SourceRun]) -> str:
     """Per source, moderate ground truth, labels as written: recall at each 3D IoU with one attribute
     of every matched label taken from the ground truth (``none``: as written)."""
-    head = ("| boxes | 3D IoU | " + " | ".join(SUBSTITUTION_NAMES) + " |\n|---|---|"
-            + "---|" * len(SUBSTITUTION_NAMES))
+    from plot_train.eval.error_analysis import SUBSTITUTIONS
+
+    head = ("| boxes | 3D IoU | " + " | ".join(SUBSTITUTIONS) + " |\n|---|---|" + "---|" * len(SUBSTITUTIONS))
     rows = []
     for run in runs:
         m = summarise([s for s in run.scores if s.moderate])
         for t in RECALL_IOUS:
             cells = [_f(100 * m.oracle_recall[sub][f"{t:g}"], ".0f") + " %" if m.oracle_recall else "-"
-                     for sub in SUBSTITUTION_NAMES]
+                     for sub in SUBSTITUTIONS]
             rows.append(f"| `{run.name}` | {t:g} | " + " | ".join(cells) + " |")
     return head + "\n" + "\n".join(rows)
 

@@ -92,24 +92,13 @@ def _ranges_path(out: str, suffix: str = ".ranges.json") -> Path:
     return p.with_name(p.name[:-5] + suffix) if p.name.endswith(".json") else p.with_name(p.name + suffix)
 
 
-def _error_analysis(args, names: list[str], thresholds: tuple[float, ...]) -> int:
-    """``--error-analysis``: the oracle tables, one per class, and their JSON."""
+def _error_analysis(args, gt: dict, pred: dict, thresholds: tuple[float, ...]) -> int:
+    """``--error-analysis``: the oracle tables, one per class, and their JSON; ``gt`` / ``pred``:
+    frame name -> objects, as the KITTI mode read them."""
     from plot_train.data.atomic import atomic_write_json
-    from plot_train.data.kitti.calib import read_calib_file
-    from plot_train.data.kitti.labels import read_label_file
-    from plot_train.eval.error_analysis import oracle_ap, oracle_table
+    from plot_train.eval.error_analysis import camera_centres, oracle_ap, oracle_table
 
-    gt = {n: read_label_file(Path(args.gt) / f"{n}.txt") for n in names}
-    pred = {n: read_label_file(Path(args.pred) / f"{n}.txt") if (Path(args.pred) / f"{n}.txt").is_file() else []
-            for n in names}
-    for n, objs in pred.items():
-        for o in objs:
-            if o.score is None:
-                if args.default_score is None:
-                    print(f"error: {Path(args.pred) / (n + '.txt')}: a detection line without its 16th column "
-                          "(score); give --default-score", file=sys.stderr)
-                    return 2
-                o.score = float(args.default_score)
+    names = list(gt)
     calib_dir = Path(args.calib) if args.calib else Path(args.gt).resolve().parent / "calib"
     cams = None
     if calib_dir.is_dir():
@@ -118,7 +107,7 @@ def _error_analysis(args, names: list[str], thresholds: tuple[float, ...]) -> in
             print(f"error: --error-analysis: no calib file {calib_dir / (missing[0] + '.txt')} "
                   f"({len(missing)} of {len(names)} frames lack one)", file=sys.stderr)
             return 2
-        cams = {n: -read_calib_file(calib_dir / f"{n}.txt").p2_offset for n in names}
+        cams = camera_centres(calib_dir, names)
     elif args.calib:
         print(f"error: --calib folder not found: {args.calib}", file=sys.stderr)
         return 2
@@ -138,7 +127,7 @@ def _run_kitti(args) -> int:
     from plot_train.data.atomic import atomic_write_json
     from plot_train.eval import report
     from plot_train.eval.kitti_ap import DEFAULT_RANGES, KittiEvalConfig, evaluate_kitti, range_label
-    from plot_train.eval.labelset import list_frames, load_label_folder
+    from plot_train.eval.labelset import LabelSet, list_frames, read_label_folder
 
     try:
         thresholds = tuple(float(t) for t in args.iou)
@@ -164,8 +153,9 @@ def _run_kitti(args) -> int:
         # the devkit stops on a missing file; we count it as a frame without detections, and say so
         print(f"note: {missing} of {len(names)} frames have no prediction file in {args.pred}: "
               "counted as frames without detections", file=sys.stderr)
-    gt = load_label_folder(args.gt, names, detections=False)
-    det = load_label_folder(args.pred, names, detections=True, default_score=args.default_score)
+    gt_objects = read_label_folder(args.gt, names, detections=False)
+    det_objects = read_label_folder(args.pred, names, detections=True, default_score=args.default_score)
+    gt, det = LabelSet.from_objects(gt_objects, names), LabelSet.from_objects(det_objects, names)
     class_iou = None
     if args.class_iou:
         class_iou = {}
@@ -198,7 +188,7 @@ def _run_kitti(args) -> int:
         if ranges:
             atomic_write_json(_ranges_path(args.json), by_range)
     if args.error_analysis:
-        return _error_analysis(args, names, thresholds)
+        return _error_analysis(args, dict(zip(names, gt_objects)), dict(zip(names, det_objects)), thresholds)
     return 0
 
 

@@ -29,7 +29,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from plot_train.data.kitti.objects import KittiObject
-from plot_train.geometry.boxes import ry_to_alpha
+from plot_train.geometry.boxes import bottom_to_center, ry_to_alpha
 from plot_train.geometry.iou import iou_2d
 
 SUBSTITUTIONS = ("none", "depth", "location", "dims", "heading", "all_but_depth")
@@ -37,7 +37,7 @@ SUBSTITUTIONS = ("none", "depth", "location", "dims", "heading", "all_but_depth"
 
 def _centre(o: KittiObject) -> np.ndarray:
     """3D box centre (rectified camera 0, metres): the bottom centre raised by half the height."""
-    return o.location - np.array([0.0, o.dims[0] / 2.0, 0.0])
+    return bottom_to_center(o.location, o.dims)
 
 
 def _with_centre(o: KittiObject, centre: np.ndarray, dims: np.ndarray, ry: float) -> KittiObject:
@@ -78,6 +78,16 @@ def substitute(box: KittiObject, gt: KittiObject, what: str, camera_centre: np.n
     if what == "all_but_depth":
         return _with_centre(box, slide_along_ray(cg, c[2], camera_centre), gt.dims, gt.ry)
     raise ValueError(f"unknown substitution {what!r}; expected one of {SUBSTITUTIONS}")
+
+
+def camera_centres(calib_dir, names) -> dict[str, np.ndarray]:
+    """Camera 2's centre in the rectified camera 0 frame (metres), -K^-1 P2[:, 3], per frame name
+    from ``calib_dir/<name>.txt`` (KITTI calib files)."""
+    from pathlib import Path
+
+    from plot_train.data.kitti.calib import read_calib_file
+
+    return {n: -read_calib_file(Path(calib_dir) / f"{n}.txt").p2_offset for n in names}
 
 
 def match_to_ground_truth(boxes: list[KittiObject], gt: list[KittiObject], min_iou: float = 0.5) -> list[int | None]:

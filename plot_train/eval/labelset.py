@@ -117,7 +117,14 @@ def list_frames(gt_dir: str | os.PathLike, split: str | os.PathLike | None = Non
 
 def load_label_folder(folder: str | os.PathLike, frame_names: list[str], *, detections: bool,
                       default_score: float | None = None) -> LabelSet:
-    """Read ``folder/<name>.txt`` for every frame name into one LabelSet.
+    """Read ``folder/<name>.txt`` for every frame name into one LabelSet (:func:`read_label_folder`)."""
+    frames = read_label_folder(folder, frame_names, detections=detections, default_score=default_score)
+    return LabelSet.from_objects(frames, frame_names)
+
+
+def read_label_folder(folder: str | os.PathLike, frame_names: list[str], *, detections: bool,
+                      default_score: float | None = None) -> list[list]:
+    """The KittiObjects of ``folder/<name>.txt`` for every frame name, in ``frame_names`` order.
 
     For detections a missing file means no detections in that frame (as the issue asks; the
     devkit would refuse). Detection lines need the 16th (score) column; without it a line takes
@@ -144,4 +151,4 @@ def load_label_folder(folder: str | os.PathLike, frame_names: list[str], *, dete
                                          "pass a default score to evaluate score-less labels")
                     o.score = float(default_score)
         frames.append(objs)
-    return LabelSet.from_objects(frames, frame_names)
+    return frames

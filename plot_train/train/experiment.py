@@ -126,10 +126,9 @@ def run_standalone(cfg: TrainConfig, out: Path, *, ckpt: str | Path | None = Non
 def _error_analysis(root, gt: dict, raw: dict, predicted: dict, ious) -> dict:
     """Car AP JSON of the raw labels and the predictions with one attribute of each matched box
     from the ground truth (:mod:`plot_train.eval.error_analysis`), rays from each frame's camera 2."""
-    from plot_train.data.kitti.calib import read_calib_file
-    from plot_train.eval.error_analysis import oracle_ap
+    from plot_train.eval.error_analysis import camera_centres, oracle_ap
 
-    cams = {fid: -read_calib_file(Path(root) / "calib" / f"{fid}.txt").p2_offset for fid in gt}
+    cams = camera_centres(Path(root) / "calib", gt)
     return {name: oracle_ap(gt, boxes, cams, classes=("Car",), iou_thresholds=tuple(ious))
             for name, boxes in (("raw", raw), ("trained", predicted))}
 

@@ -124,11 +124,10 @@ def scored_as_written(pred: dict) -> tuple[dict, dict]:
     read-back objects, so they agree with ``plot-train evaluate`` on the written files; a box at
     the IoU threshold can move AP_3D by a point or two between 1 cm and full precision
     (docs/RESULTS.md, round 3)."""
-    from plot_train.data.kitti.labels import format_label_line, parse_label_line
+    from plot_train.data.kitti.labels import format_label_line
 
     lines = {fid: [format_label_line(o) for o in objs] for fid, objs in pred.items()}
-    return lines, {fid: [parse_label_line(ln, f"predictions[{fid}]", i + 1) for i, ln in enumerate(ls)]
-                   for fid, ls in lines.items()}
+    return lines, predictions_of({"predictions": lines})
 
 
 def predictions_of(result: dict) -> dict:
