@@ -21,6 +21,11 @@
 #   optim.ema_decay 0.995              validate and finish with the weights' moving average over
 #                                      ~200 steps (official: the raw weights), so that the last
 #                                      epoch does not swing with its last batches
+#   optim.lr 1e-3, warmup_epochs 5     5x the official 2e-4, reached along MonoDETR's own 5-epoch
+#                                      cosine warmup from 1e-5 (its `warmup: True`; official: 2e-4,
+#                                      no warmup): a from-scratch body with 1,200 steps is
+#                                      under-trained at 2e-4, and 1e-3 without the warmup swung
+#                                      from seed to seed (round 4 of "The demo over seeds")
 # 50 queries x 11 groups are the official values again (the previous small recipe had 20 x 3): over
 # seeds they gave the same mean AP with a far smaller spread (docs/RESULTS.md).
 world:
@@ -53,7 +58,7 @@ data:
   batch_size: 4
   num_workers: 0
 augment: {enabled: true, photometric: true, flip_prob: 0.5, crop_prob: 0.5, scale: 0.05, shift: 0.05}
-optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [32], decay_norms: false, ema_decay: 0.995}
+optim: {lr: 0.001, warmup_epochs: 5, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [32], decay_norms: false, ema_decay: 0.995}
 trainer: {max_epochs: 40, precision: 32-true, log_every_n_steps: 5, check_val_every_n_epoch: 5}
 eval: {iou_thresholds: [0.5, 0.3]}
 pseudo:

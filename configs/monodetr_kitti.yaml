@@ -32,6 +32,6 @@ data:
   num_workers: 4
   filters: {min_depth: 2.0, max_depth: 65.0, max_truncation: 0.5, max_occlusion: 2, min_height: 25}
 augment: {enabled: true, photometric: true, flip_prob: 0.5, crop_prob: 0.5, scale: 0.05, shift: 0.05}
-optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [125, 165]}
+optim: {lr: 0.0002, weight_decay: 0.0001, decay_rate: 0.1, decay_epochs: [125, 165], warmup_epochs: 0}   # MonoDETR lr_scheduler.warmup: False
 trainer: {max_epochs: 195, precision: 32-true, log_every_n_steps: 10, check_val_every_n_epoch: 1}
 eval: {iou_thresholds: [0.5, 0.3]}

@@ -74,13 +74,13 @@ def test_official_config_keeps_the_official_recipe_and_the_small_ones_depart():
 
 def test_demo_recipe_body_groups_and_weight_average():
     """The demo's CPU recipe (issue 17): the lighter RegNetX body, the official 50 queries x 11
-    groups, and the moving average of the weights; the official config keeps resnet50 and the raw
-    weights (ema_decay null)."""
+    groups, the moving average of the weights, lr 1e-3 after MonoDETR's 5-epoch warmup; the
+    official config keeps resnet50, the raw weights (ema_decay null) and no warmup."""
     from plot_train.train.config import load_config
 
     demo = load_config(CONFIGS / "demo.yaml")
-    assert (demo.model.backbone.name, demo.model.num_queries, demo.model.group_num, demo.optim.ema_decay) == \
-        ("regnet_x_400mf", 50, 11, 0.995)
+    assert (demo.model.backbone.name, demo.model.num_queries, demo.model.group_num, demo.optim.ema_decay,
+            demo.optim.lr, demo.optim.warmup_epochs) == ("regnet_x_400mf", 50, 11, 0.995, 1e-3, 5)
     official = load_config(CONFIGS / "monodetr_kitti.yaml")
     assert (official.model.backbone.name, official.model.num_queries, official.model.group_num,
-            official.optim.ema_decay) == ("resnet50", 50, 11, None)
+            official.optim.ema_decay, official.optim.warmup_epochs) == ("resnet50", 50, 11, None, 0)

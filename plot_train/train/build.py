@@ -39,7 +39,8 @@ def build_module(cfg: TrainConfig):
     return MonoDETRModule(model_config=plain_values(cfg.model.to_dict()), classes=cfg.data.classes, lr=o.lr,
                           weight_decay=o.weight_decay, decay_rate=o.decay_rate, decay_epochs=o.decay_epochs,
                           channels_last=cfg.speed.channels_last, fused_optimizer=cfg.speed.fused_optimizer,
-                          decay_norms=o.decay_norms)
+                          decay_norms=o.decay_norms, warmup_epochs=o.warmup_epochs,
+                          warmup_init_lr=o.warmup_init_lr)
 
 
 def build_datamodule(cfg: TrainConfig, *, train_label_source=None, predict_frames: str | Sequence[str] | None = None):

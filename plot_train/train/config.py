@@ -83,7 +83,12 @@ class OptimConfig:
     ``ema_decay``: validate, checkpoint and finish with an exponential moving average of the weights
     (Lightning's ``EMAWeightAveraging``, updated every step with this decay; None = the raw weights,
     official). A short from-scratch run's last-epoch weights swing with the last few batches; the
-    average over the last ~1 / (1 - decay) steps does not."""
+    average over the last ~1 / (1 - decay) steps does not. ``warmup_epochs``: the learning rate
+    rises from ``warmup_init_lr`` to ``lr`` along a half cosine over the first epochs, one value per
+    epoch (MonoDETR ``lr_scheduler.warmup: True`` is 5 epochs from 1e-5, ``CosineWarmupLR`` in
+    ``lib/helpers/scheduler_helper.py``; 0 = none, official). MonoDETR's trainer starts counting its
+    step decays when the warmup ends, so there they fall ``warmup_epochs`` late; here
+    ``decay_epochs`` count training epochs with or without a warmup."""
 
     lr: float = 2e-4
     weight_decay: float = 1e-4
@@ -92,9 +97,15 @@ class OptimConfig:
     grad_clip: float | None = None
     decay_norms: bool = True
     ema_decay: float | None = None
+    warmup_epochs: int = 0
+    warmup_init_lr: float = 1e-5
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "decay_epochs", tuple(int(v) for v in self.decay_epochs))
+        if int(self.warmup_epochs) != self.warmup_epochs or self.warmup_epochs < 0:
+            raise ValueError(f"optim.warmup_epochs must be a whole number >= 0, got {self.warmup_epochs!r}")
+        if self.warmup_epochs and not 0.0 <= float(self.warmup_init_lr) < float(self.lr):
+            raise ValueError(f"optim.warmup_init_lr must be in [0, optim.lr = {self.lr}), got {self.warmup_init_lr!r}")
         if self.ema_decay is not None and not 0.0 < float(self.ema_decay) < 1.0:
             raise ValueError(f"optim.ema_decay must be in (0, 1) or null, got {self.ema_decay!r}")
 

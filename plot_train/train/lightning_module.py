@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from typing import Any
 
 import lightning as L
@@ -26,7 +28,8 @@ class MonoDETRModule(L.LightningModule):
 
     model_config: the ``model`` section (dict, validated by :func:`monodetr.config_from_dict`);
     classes: class names in label order; optim: lr, weight_decay, decay_rate, decay_epochs,
-    decay_norms (see :func:`parameter_groups`); ``channels_last`` / ``fused_optimizer``: the speed
+    decay_norms (see :func:`parameter_groups`), warmup_epochs, warmup_init_lr (see
+    :class:`EpochLearningRate`); ``channels_last`` / ``fused_optimizer``: the speed
     switches of :class:`plot_train.train.config.SpeedConfig` (results equal up to float rounding).
     Validation and prediction steps store KITTI objects per frame in ``self.predictions``
     (frame id -> objects of the original image), read by the AP callback and the predict command.
@@ -38,6 +41,7 @@ class MonoDETRModule(L.LightningModule):
     def __init__(self, *, model_config: dict[str, Any], classes: tuple[str, ...], lr: float = 2e-4,
                  weight_decay: float = 1e-4, decay_rate: float = 0.1,
                  decay_epochs: tuple[int, ...] = (125, 165), decay_norms: bool = True,
+                 warmup_epochs: int = 0, warmup_init_lr: float = 1e-5,
                  channels_last: bool = False, fused_optimizer: bool = False) -> None:
         super().__init__()
         self.save_hyperparameters()
@@ -112,8 +116,36 @@ class MonoDETRModule(L.LightningModule):
         groups = parameter_groups(self.model, weight_decay=hp.weight_decay, decay_norms=hp.get("decay_norms", True))
         # fused: one kernel over all tensors; None keeps PyTorch's default (a per-tensor loop on CPU)
         opt = torch.optim.AdamW(groups, lr=hp.lr, fused=True if hp.get("fused_optimizer") else None)
-        sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(hp.decay_epochs), gamma=hp.decay_rate)
+        warmup = int(hp.get("warmup_epochs", 0))
+        if warmup:
+            factor = EpochLearningRate(base_lr=hp.lr, decay_rate=hp.decay_rate, decay_epochs=tuple(hp.decay_epochs),
+                                       warmup_epochs=warmup, warmup_init_lr=hp.warmup_init_lr)
+            sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        else:  # the official schedule, as every run before the warmup switch
+            sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(hp.decay_epochs), gamma=hp.decay_rate)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+
+
+@dataclass(frozen=True)
+class EpochLearningRate:
+    """The learning rate of epoch ``e`` (0-based) over ``base_lr``, a :class:`LambdaLR` factor: a
+    half-cosine warmup ``init + (base - init) (1 - cos(pi e / W)) / 2`` for e < W (MonoDETR's
+    ``CosineWarmupLR``: epoch 0 trains at ``warmup_init_lr``, epoch W at ``base_lr``), then
+    ``decay_rate`` once per milestone of ``decay_epochs`` reached (counted from the start of training).
+    A dataclass rather than a closure so that the scheduler's state pickles into the checkpoint."""
+
+    base_lr: float
+    decay_rate: float
+    decay_epochs: tuple[int, ...]
+    warmup_epochs: int
+    warmup_init_lr: float
+
+    def __call__(self, epoch: int) -> float:
+        if epoch < self.warmup_epochs:
+            init = self.warmup_init_lr
+            lr = init + (self.base_lr - init) * (1.0 - math.cos(math.pi * epoch / self.warmup_epochs)) / 2.0
+            return lr / self.base_lr
+        return self.decay_rate ** sum(epoch >= m for m in self.decay_epochs)
 
 
 _NORMS = (nn.GroupNorm, nn.LayerNorm, nn.modules.batchnorm._NormBase)

@@ -352,3 +352,69 @@ def test_ema_weights_are_the_exponential_average_of_every_step(synthetic_kitti, 
     ckpt = torch.load(result.last_checkpoint, map_location="cpu", weights_only=False)
     torch.testing.assert_close(ckpt["state_dict"][name], expected[name], rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(ckpt["current_model_state"][name], raw_steps[-1][name])
+
+
+def _learning_rates(epochs: int, **optim) -> list[float]:
+    """The learning rate the module's scheduler gives each epoch, stepped as Lightning steps an
+    ``interval: epoch`` scheduler (once after every epoch)."""
+    import warnings
+
+    from plot_train.train.lightning_module import MonoDETRModule
+
+    module = MonoDETRModule(model_config=TINY_MODEL, classes=("Car", "Pedestrian", "Cyclist"), **optim)
+    conf = module.configure_optimizers()
+    opt, sched = conf["optimizer"], conf["lr_scheduler"]["scheduler"]
+    lrs = []
+    with warnings.catch_warnings():  # no optimizer.step() here: only the schedule is read
+        warnings.simplefilter("ignore", UserWarning)
+        for _ in range(epochs):
+            lrs.append(opt.param_groups[0]["lr"])
+            sched.step()
+    return lrs
+
+
+def test_warmup_rises_along_monodetr_cosine_then_decays_at_the_milestones():
+    """MonoDETR's ``CosineWarmupLR`` (5 epochs from 1e-5): epoch e < 5 trains at
+    1e-5 + (lr - 1e-5) (1 - cos(pi e / 5)) / 2, epoch 5 at lr; the step decay then falls at the
+    configured training epoch. Values for lr 1e-3 written out: cos(pi/5) = 0.809017,
+    cos(2 pi/5) = 0.309017."""
+    lrs = _learning_rates(10, lr=1e-3, decay_rate=0.1, decay_epochs=(8,), warmup_epochs=5, warmup_init_lr=1e-5)
+    span = 1e-3 - 1e-5
+    expected = [1e-5, 1e-5 + span * (1 - 0.809017) / 2, 1e-5 + span * (1 - 0.309017) / 2,
+                1e-5 + span * (1 + 0.309017) / 2, 1e-5 + span * (1 + 0.809017) / 2, 1e-3, 1e-3, 1e-3, 1e-4, 1e-4]
+    assert lrs == pytest.approx(expected, rel=1e-5)
+
+
+def test_no_warmup_keeps_the_official_step_schedule():
+    """warmup_epochs 0 (official) is the plain MultiStepLR of every earlier run."""
+    assert _learning_rates(6, lr=2e-4, decay_rate=0.1, decay_epochs=(2, 4)) == \
+        pytest.approx([2e-4, 2e-4, 2e-5, 2e-5, 2e-6, 2e-6], rel=1e-9)
+
+
+def test_warmup_schedule_survives_a_checkpoint_round_trip(tmp_path):
+    """A resumed run continues the warmup where it stopped: the scheduler's state (its factor a
+    dataclass, not a closure) pickles and loads into a fresh scheduler."""
+    from plot_train.train.lightning_module import MonoDETRModule
+
+    kw = dict(model_config=TINY_MODEL, classes=("Car", "Pedestrian", "Cyclist"), lr=1e-3, warmup_epochs=4,
+              warmup_init_lr=0.0, decay_epochs=(6,))
+    first = MonoDETRModule(**kw).configure_optimizers()
+    first["optimizer"].step()
+    for _ in range(2):
+        first["lr_scheduler"]["scheduler"].step()
+    torch.save(first["lr_scheduler"]["scheduler"].state_dict(), tmp_path / "sched.pt")
+    second = MonoDETRModule(**kw).configure_optimizers()
+    second["lr_scheduler"]["scheduler"].load_state_dict(torch.load(tmp_path / "sched.pt", weights_only=False))
+    second["optimizer"].step()
+    second["lr_scheduler"]["scheduler"].step()
+    assert second["optimizer"].param_groups[0]["lr"] == pytest.approx(1e-3 * (1 - math.cos(math.pi * 3 / 4)) / 2)
+
+
+@pytest.mark.parametrize("optim, field", [({"warmup_epochs": -1}, "warmup_epochs"),
+                                          ({"warmup_epochs": 2.5}, "warmup_epochs"),
+                                          ({"warmup_epochs": 5, "warmup_init_lr": 1e-3, "lr": 1e-3}, "warmup_init_lr")])
+def test_bad_warmup_is_refused_with_the_field_named(optim, field):
+    from plot_train.train.config import config_from_dict
+
+    with pytest.raises(ValueError, match=f"optim.{field}"):
+        config_from_dict({"optim": optim}, "cfg.yaml")
