@@ -87,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
     return _run_kitti(args)
 
 
-def _ranges_path(out: str, suffix: str = ".ranges.json") -> Path:
+def _json_beside(out: str, suffix: str) -> Path:
+    """The JSON file beside ``--json OUT`` with ``suffix`` in place of ``.json`` (``.ranges.json``, ...)."""
     p = Path(out)
     return p.with_name(p.name[:-5] + suffix) if p.name.endswith(".json") else p.with_name(p.name + suffix)
 
@@ -119,7 +120,7 @@ def _error_analysis(args, gt: dict, pred: dict, thresholds: tuple[float, ...]) -
         print()
         print(oracle_table({"predictions": res}, cls=cls, ious=tuple(str(t) for t in thresholds)))
     if args.json:
-        atomic_write_json(_ranges_path(args.json, ".error_analysis.json"), res)
+        atomic_write_json(_json_beside(args.json, ".error_analysis.json"), res)
     return 0
 
 
@@ -186,7 +187,7 @@ def _run_kitti(args) -> int:
     if args.json:
         atomic_write_json(args.json, res.to_json())
         if ranges:
-            atomic_write_json(_ranges_path(args.json), by_range)
+            atomic_write_json(_json_beside(args.json, ".ranges.json"), by_range)
     if args.error_analysis:
         return _error_analysis(args, dict(zip(names, gt_objects)), dict(zip(names, det_objects)), thresholds)
     return 0

@@ -8,6 +8,7 @@ import lightning as L
 import torch
 
 from plot_train.data.kitti.objects import KittiObject
+from plot_train.train.seeds import scored_as_written
 
 log = logging.getLogger(__name__)
 
@@ -58,8 +59,6 @@ class KittiAPCallback(L.Callback):
             parts = [None] * torch.distributed.get_world_size()
             torch.distributed.all_gather_object(parts, preds)
             preds = {k: v for p in parts for k, v in p.items()}
-        from plot_train.train.seeds import scored_as_written
-
         _, preds = scored_as_written(preds)
         ds = trainer.datamodule.val_dataset
         gt = {fid: ds.objects(fid) for fid in preds}
